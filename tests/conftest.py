@@ -1,0 +1,7 @@
+"""Test-wide settings: figures render headless."""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MPLBACKEND", "Agg")

@@ -1,0 +1,147 @@
+"""The closed loop: determinism, divergence, interruption, recorders, substeps, metrics windows."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pytest
+from helpers import short_scenario
+
+from vlctrl.closed_loop import ListRecorder, Recording, Sample, run_closed_loop
+from vlctrl.metrics import compute_metrics, window_mask
+from vlctrl.runner import prepare, run_scenario
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_same_inputs_same_numbers(compiled: bool) -> None:
+    scenario = short_scenario()
+    runs = []
+    for _ in range(2):
+        prepared = prepare(scenario)
+        runs.append(
+            run_closed_loop(
+                prepared.model,
+                prepared.controller,
+                1500,
+                reference=prepared.reference,
+                compiled=compiled,
+            )
+        )
+    np.testing.assert_array_equal(runs[0].q, runs[1].q)
+    np.testing.assert_array_equal(runs[0].tau, runs[1].tau)
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_recorders_see_every_stride_and_the_final_recording(compiled: bool) -> None:
+    prepared = prepare(short_scenario())
+    recorder = ListRecorder(every=250)
+    recording = run_closed_loop(
+        prepared.model,
+        prepared.controller,
+        1000,
+        reference=prepared.reference,
+        recorders=[recorder],
+        compiled=compiled,
+    )
+    assert [s.step for s in recorder.samples] == [0, 250, 500, 750]
+    assert recorder.finished is recording
+    for sample in recorder.samples:
+        np.testing.assert_array_equal(sample.q, recording.q[sample.step])
+        np.testing.assert_array_equal(sample.tau, recording.tau[sample.step])
+        assert set(sample.diagnostics) == {"force", "integral", "virtual_lengths", "virtual_angles"}
+
+
+def test_diagnostics_agree_between_loops() -> None:
+    prepared = prepare(short_scenario())
+    taken = []
+    for compiled in (True, False):
+        recorder = ListRecorder(every=400)
+        run_closed_loop(
+            prepared.model,
+            prepared.controller,
+            1200,
+            reference=prepared.reference,
+            recorders=[recorder],
+            compiled=compiled,
+        )
+        taken.append(recorder.samples)
+    for fast, slow in zip(*taken, strict=True):
+        for name in fast.diagnostics:
+            np.testing.assert_allclose(
+                fast.diagnostics[name], slow.diagnostics[name], rtol=1e-9, atol=1e-15
+            )
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_divergence_stops_the_run_and_is_reported(compiled: bool) -> None:
+    prepared = prepare(short_scenario(controller={"gains": {"kp": 1e6, "ki": 0.0}}))
+    recording = run_closed_loop(
+        prepared.model, prepared.controller, 5000, reference=prepared.reference, compiled=compiled
+    )
+    assert recording.status == "diverged" and recording.diverged
+    assert 0 < recording.steps < 5000
+    assert "t = " in recording.reason
+    assert np.all(np.isfinite(recording.q))
+
+
+@dataclass
+class Exploding:
+    """A recorder that raises part way through the run."""
+
+    at_step: int
+    every: int = 100
+    finished: Recording | None = None
+    seen: list[int] = field(default_factory=list)
+
+    def record(self, sample: Sample) -> None:
+        self.seen.append(sample.step)
+        if sample.step >= self.at_step:
+            raise KeyboardInterrupt
+
+    def finish(self, recording: Recording) -> None:
+        self.finished = recording
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_an_interrupted_run_still_finishes_its_recorders(compiled: bool) -> None:
+    prepared = prepare(short_scenario())
+    recorder = Exploding(at_step=700)
+    with pytest.raises(KeyboardInterrupt):
+        run_closed_loop(
+            prepared.model,
+            prepared.controller,
+            5000,
+            reference=prepared.reference,
+            recorders=[recorder],
+            compiled=compiled,
+        )
+    assert recorder.finished is not None
+    assert recorder.finished.status == "interrupted"
+    assert 700 <= recorder.finished.steps <= 800
+    assert np.all(np.isfinite(recorder.finished.q))
+
+
+def test_substeps_keep_the_control_step_and_refine_the_physics() -> None:
+    one = run_scenario(short_scenario(sim={"substeps": 1}))
+    two = run_scenario(short_scenario(sim={"substeps": 2}))
+    assert two.prepared.model.opt.timestep == pytest.approx(one.prepared.model.opt.timestep / 2)
+    assert one.recording.steps == two.recording.steps == 5000
+    np.testing.assert_allclose(one.recording.t, two.recording.t)
+    # RK4 at 1e-4 s is converged for this arm: halving the physics step changes nothing visible
+    np.testing.assert_allclose(one.recording.q, two.recording.q, rtol=0, atol=1e-9)
+
+
+def test_window_and_metrics_by_hand() -> None:
+    result = run_scenario(short_scenario(sim={"window": [0.2, 0.4]}))
+    mask = window_mask(result.recording.t, (0.2, 0.4), result.recording.dt)
+    assert mask.sum() == 2001
+    metrics = compute_metrics(
+        result.recording,
+        result.prepared.scenario.arm.lengths,
+        result.prepared.reference,
+        (0.2, 0.4),
+    )
+    assert metrics.samples_in_window == 2001
+    peak = np.abs(result.recording.tau).max(axis=0)
+    np.testing.assert_allclose(metrics.peak_torque_nm, peak)

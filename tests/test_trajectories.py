@@ -1,0 +1,188 @@
+"""Reference trajectories (eqs. 19-24): velocities, start point, shape, reach check, CSV input."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vlctrl.errors import ConfigError, UnreachableReferenceError
+from vlctrl.trajectories import check_reachable, make_trajectory
+
+START = np.array([0.0193, 0.1097])
+CASES = [
+    ("circle", {}),
+    ("eight", {}),
+    ("eight", {"form": "printed", "f0": 0.02}),
+    ("knot", {}),
+    ("circle", {"amplitude": 0.004, "omega": 3.0}),
+    ("knot", {"a": 2.0, "b": 4.0, "delta": 0.3}),
+]
+
+
+@pytest.mark.parametrize(("name", "params"), CASES)
+def test_velocity_is_the_derivative_of_position(name: str, params: dict) -> None:
+    trajectory = make_trajectory(name, params, START)
+    t = np.linspace(0.0, 3.0, 301)
+    h = 1e-6
+    numeric = (trajectory.position(t + h) - trajectory.position(t - h)) / (2 * h)
+    np.testing.assert_allclose(trajectory.velocity(t), numeric, rtol=1e-6, atol=1e-9)
+
+
+@pytest.mark.parametrize(("name", "params"), CASES)
+def test_starts_at_the_initial_tip(name: str, params: dict) -> None:
+    np.testing.assert_allclose(
+        make_trajectory(name, params, START).position(0.0), START, atol=1e-15
+    )
+
+
+def test_circle_is_eq_19_counter_clockwise() -> None:
+    circle = make_trajectory("circle", {}, START)
+    t = np.linspace(0, 2 * math.pi / 10, 200)
+    centre = START - [0.01, 0.0]
+    np.testing.assert_allclose(
+        np.linalg.norm(circle.position(t) - centre, axis=-1), 0.01, rtol=1e-12
+    )
+    v0 = circle.velocity(0.0)
+    np.testing.assert_allclose(
+        v0, [0.0, 0.1], atol=1e-15
+    )  # A*omega, upwards at the rightmost point
+
+
+def test_knot_velocity_keeps_delta_unlike_eq_24a() -> None:
+    knot = make_trajectory("knot", {}, START)
+    a, amplitude, delta = 5.0, 0.01, math.pi / 2
+    t = 0.3
+    assert knot.velocity(t)[0] == pytest.approx(amplitude * a * math.cos(a * t + delta))
+    assert knot.velocity(t)[0] != pytest.approx(
+        amplitude * a * math.cos(a * t)
+    )  # eq. (24a) as printed
+
+
+def test_eight_is_a_figure_eight_at_the_circles_speed() -> None:
+    eight = make_trajectory("eight", {}, START)
+    t = np.linspace(0, 2 * math.pi / 5, 2001)  # one period of y (x runs at 10 rad/s)
+    p = eight.position(t)
+    assert np.ptp(p[:, 0]) == pytest.approx(0.02, rel=1e-6)
+    assert np.ptp(p[:, 1]) == pytest.approx(0.02, rel=1e-6)
+    v = eight.velocity(t)
+    assert np.abs(v[:, 0]).max() == pytest.approx(0.1, rel=1e-6)  # the circle's A*omega
+    assert np.linalg.norm(v, axis=-1).max() == pytest.approx(math.sqrt(5) / 20, rel=1e-4)
+    # crosses itself at the centre: x returns to its start while y is mid-way
+    centre = START - [0.0, 0.01]
+    assert np.min(np.linalg.norm(p - centre, axis=-1)) < 1e-4
+
+
+def test_printed_eight_equals_eq_21_scaled() -> None:
+    f0, scale = 0.02, 0.1
+    eight = make_trajectory("eight", {"form": "printed", "f0": f0}, START)
+    t = np.linspace(0, 10, 50)
+    w = 4 * math.pi * f0
+    x21 = (
+        0.1 * np.sin(w * t)
+        + 0.4 * math.pi * f0 * np.cos(w * t)
+        - 1.6 * math.pi**2 * f0**2 * np.sin(w * t)
+    )
+    y21 = (
+        0.1 * np.cos(w / 2 * t)
+        - 0.2 * math.pi * f0 * np.sin(w / 2 * t)
+        - 0.4 * math.pi**2 * f0**2 * np.cos(w / 2 * t)
+    )
+    p = eight.position(t) - eight.position(0.0)
+    np.testing.assert_allclose(p[:, 0], scale * (x21 - x21[0]), atol=1e-15)
+    np.testing.assert_allclose(p[:, 1], scale * (y21 - y21[0]), atol=1e-15)
+
+
+def test_printed_eight_at_the_circles_speed_is_unreachable() -> None:
+    eight = make_trajectory("eight", {"form": "printed"}, START)
+    with pytest.raises(UnreachableReferenceError):
+        check_reachable(eight, [0.044] * 3, 1.0, 1e-3)
+
+
+def test_unreachable_reference_says_when_where_how_far() -> None:
+    big = make_trajectory("circle", {"amplitude": 0.05}, START)
+    with pytest.raises(UnreachableReferenceError) as info:
+        check_reachable(big, [0.044] * 3, 2.0, 1e-3)
+    message = str(info.value)
+    assert (
+        "t = " in message
+        and " m from the base" in message
+        and "beyond the 0.1320 m reach" in message
+    )
+
+
+def test_reachable_reference_passes() -> None:
+    check_reachable(make_trajectory("knot", {}, START), [0.044] * 3, 5.0, 1e-4)
+
+
+def test_unknown_parameter_lists_the_valid_ones() -> None:
+    with pytest.raises(
+        ConfigError, match=r"unknown parameter 'radius' \(valid: amplitude, omega\)"
+    ):
+        make_trajectory("circle", {"radius": 1.0}, START)
+
+
+def test_unknown_trajectory_lists_the_valid_ones() -> None:
+    with pytest.raises(ConfigError, match="valid: circle, eight, knot, csv"):
+        make_trajectory("square", {}, START)
+
+
+def write_csv(path: Path, rows: list[list[float]], header: str | None = "t,x,y") -> Path:
+    lines = ([header] if header else []) + [",".join(str(v) for v in row) for row in rows]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_csv_positions_and_spline_velocities(tmp_path: Path) -> None:
+    t = np.linspace(0, 2, 201)
+    x, y = 0.02 + 0.01 * np.cos(3 * t), 0.1 + 0.01 * np.sin(3 * t)
+    path = write_csv(tmp_path / "path.csv", np.column_stack([t, x, y]).tolist())
+    trajectory = make_trajectory("csv", {"path": str(path)}, START)
+    s = np.linspace(0.1, 1.9, 37)
+    np.testing.assert_allclose(trajectory.position(s)[:, 0], 0.02 + 0.01 * np.cos(3 * s), atol=1e-8)
+    np.testing.assert_allclose(trajectory.velocity(s)[:, 1], 0.03 * np.cos(3 * s), atol=1e-5)
+    assert trajectory.end_time() == 2.0
+
+
+def test_csv_with_velocity_columns_and_no_header(tmp_path: Path) -> None:
+    t = np.linspace(0, 1, 11)
+    rows = np.column_stack([t, t * 0.01, t * 0, np.full_like(t, 0.01), t * 0]).tolist()
+    path = write_csv(tmp_path / "v.csv", rows, header=None)
+    trajectory = make_trajectory("csv", {"path": str(path), "origin": "initial-tip"}, START)
+    np.testing.assert_allclose(trajectory.position(0.0), START)
+    np.testing.assert_allclose(trajectory.velocity(0.5), [0.01, 0.0], atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        ("t,x,y\n0,0,0\n1,0,0\n", "at least 4 rows"),
+        ("t,x,y\n0,0,0\n1,0,0\n1,0,0\n2,0,0\n", "not increasing at data row 3"),
+        ("t,x,y\n0,0,0\n1,a,0\n2,0,0\n3,0,0\n", "row 2: not a number"),
+        ("t,x\n0,0\n1,0\n2,0\n3,0\n", "columns must be t,x,y"),
+        ("t,x,y\n0,0,0\n1,0,nan\n2,0,0\n3,0,0\n", "NaN"),
+        ("t,x,y\n1,0,0\n2,0,0\n3,0,0\n4,0,0\n", "must start at 0"),
+        ("", "is empty"),
+    ],
+)
+def test_bad_csv_files_are_refused_with_a_reason(
+    tmp_path: Path, content: str, message: str
+) -> None:
+    path = tmp_path / "bad.csv"
+    path.write_text(content)
+    with pytest.raises(ConfigError, match=message):
+        make_trajectory("csv", {"path": str(path)}, START)
+
+
+def test_missing_csv_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="does not exist"):
+        make_trajectory("csv", {"path": str(tmp_path / "nope.csv")}, START)
+
+
+def test_a_run_longer_than_the_csv_is_refused(tmp_path: Path) -> None:
+    rows = [[t, 0.05, 0.05] for t in (0, 1, 2, 3)]
+    trajectory = make_trajectory("csv", {"path": str(write_csv(tmp_path / "s.csv", rows))}, START)
+    with pytest.raises(ConfigError, match="ends at 3 s but the run lasts 5 s"):
+        check_reachable(trajectory, [0.044] * 3, 5.0, 1e-3)

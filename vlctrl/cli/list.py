@@ -1,0 +1,36 @@
+"""``vlctrl list``: the registered controllers, trajectories and gain sets."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from vlctrl.controllers import CONTROLLERS, controller_names
+from vlctrl.gains import TUNED_GAINS
+from vlctrl.trajectories import TRAJECTORIES
+
+__all__ = ["register"]
+
+
+def register(subparsers: Any) -> None:
+    """Add ``list`` to the CLI."""
+    parser = subparsers.add_parser("list", help="list controllers, trajectories and gain sets")
+    parser.set_defaults(handler=handle)
+
+
+def handle(args: argparse.Namespace) -> int:
+    """Print the registries."""
+    print("controllers:")
+    for name in controller_names():
+        print(f"  {name:24s} {CONTROLLERS.summary(name)}")
+    print("trajectories:")
+    for name in TRAJECTORIES.names():
+        print(f"  {name:24s} {TRAJECTORIES.summary(name)}")
+    print("gain sets:")
+    print(f"  {'paper':24s} Table III: kp = 0.5 N s/m, ki = 0.01 N/m")
+    for name, gains in TUNED_GAINS.items():
+        print(
+            f"  {'tuned (' + name + ')':24s} kp = {gains.kp:g} N s/m, ki = {gains.ki:g} N/m "
+            "(vlctrl tune)"
+        )
+    return 0

@@ -1,0 +1,57 @@
+"""``vlctrl model``: print the MJCF of an arm, to open in MuJoCo's viewer."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from vlctrl.cli.scenario_args import add_arm_arguments
+from vlctrl.config import scenario_from_mapping
+from vlctrl.model import compile_mjcf, render_mjcf
+
+__all__ = ["register"]
+
+
+def register(subparsers: Any) -> None:
+    """Add ``model`` to the CLI."""
+    parser = subparsers.add_parser(
+        "model",
+        help="print the rendered MJCF of an arm",
+        description="Print the MJCF that models/planar_n.xml.j2 renders for these arm flags "
+        "(checked to compile). Save it and open it with `python -m mujoco.viewer --mjcf FILE`.",
+    )
+    add_arm_arguments(parser)
+    parser.add_argument("--dt", type=float, metavar="S", help="MuJoCo timestep in s (default 1e-4)")
+    parser.add_argument(
+        "--integrator",
+        choices=("rk4", "euler", "implicitfast", "implicit"),
+        help="MuJoCo integrator (default rk4)",
+    )
+    parser.set_defaults(handler=handle)
+
+
+def handle(args: argparse.Namespace) -> int:
+    """Render, compile-check and print."""
+    arm = {
+        key: value
+        for key, value in (("links", args.links), ("plane", args.plane))
+        if value is not None
+    }
+    from vlctrl.cli.scenario_args import _number_list
+
+    if args.lengths is not None:
+        arm["lengths"] = _number_list(args.lengths, "--lengths")
+    if args.masses is not None:
+        arm["masses"] = _number_list(args.masses, "--masses")
+    sim = {
+        key: value
+        for key, value in (("dt", args.dt), ("integrator", args.integrator))
+        if value is not None
+    }
+    scenario = scenario_from_mapping(
+        {"arm": arm, "sim": {**sim, "window": [0.0]}}, source="command line"
+    )
+    mjcf = render_mjcf(scenario.arm, scenario.sim)
+    compile_mjcf(mjcf)
+    print(mjcf, end="")
+    return 0

@@ -1,0 +1,208 @@
+"""Command-line flags that describe a scenario, merged over an optional scenario file.
+
+Flags and TOML go through the same path: flags become a nested mapping of
+overrides, merged over the file's mapping, and `scenario_from_mapping`
+validates the result once.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+from typing import Any
+
+from vlctrl.config import (
+    PLANES,
+    Scenario,
+    load_scenario_file,
+    merge_mappings,
+    scenario_from_mapping,
+)
+from vlctrl.errors import ConfigError
+
+__all__ = ["add_arm_arguments", "add_scenario_arguments", "scenario_from_args"]
+
+
+def add_arm_arguments(parser: argparse.ArgumentParser) -> None:
+    """Flags for the arm: --links, --lengths, --masses, --plane."""
+    group = parser.add_argument_group("arm")
+    group.add_argument("--links", type=int, metavar="N", help="number of links (>= 2; default 3)")
+    group.add_argument(
+        "--lengths",
+        metavar="L[,L...]",
+        help="link lengths in m: one value for all links or one per link "
+        "(default 0.044, Table III)",
+    )
+    group.add_argument(
+        "--masses",
+        metavar="M[,M...]",
+        help="link masses in kg: one value or one per link (default 0.01)",
+    )
+    group.add_argument(
+        "--plane",
+        choices=PLANES,
+        help="plane of motion: horizontal (gravity does no work, default) or "
+        "vertical (gravity 9.81 m/s^2 in the plane)",
+    )
+
+
+def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
+    """The scenario file positional and every scenario flag."""
+    parser.add_argument(
+        "scenario",
+        nargs="?",
+        metavar="SCENARIO.toml",
+        help="scenario file; flags override what it says",
+    )
+    add_arm_arguments(parser)
+    group = parser.add_argument_group("reference")
+    group.add_argument(
+        "--trajectory",
+        metavar="NAME|FILE.csv",
+        help="circle, eight, knot, or a CSV file of t,x,y[,vx,vy] (default circle)",
+    )
+    group.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="trajectory parameter, e.g. amplitude=0.005 (repeatable)",
+    )
+    group = parser.add_argument_group("controller")
+    group.add_argument(
+        "--controller",
+        metavar="NAME",
+        help="controller name (see `vlctrl list`; default virtual-link)",
+    )
+    group.add_argument(
+        "--reduction",
+        choices=("real-virtual", "virtual-virtual"),
+        help="virtual-link reduction (default real-virtual, the paper's)",
+    )
+    group.add_argument(
+        "--split",
+        type=int,
+        metavar="K",
+        help="real links in the first of the two links (default 1, or ceil(N/2) "
+        "for virtual-virtual)",
+    )
+    group.add_argument("--gains", metavar="SET", help="named gain set: paper (default) or tuned")
+    group.add_argument("--kp", type=float, help="proportional gain on tip-velocity error [N s/m]")
+    group.add_argument("--ki", type=float, help="integral gain on tip-velocity error [N/m]")
+    group = parser.add_argument_group("simulation")
+    group.add_argument("--duration", type=float, metavar="S", help="run length in s (default 5)")
+    group.add_argument("--dt", type=float, metavar="S", help="control step in s (default 1e-4)")
+    group.add_argument(
+        "--substeps", type=int, metavar="K", help="MuJoCo steps per control step (default 1)"
+    )
+    group.add_argument(
+        "--integrator",
+        choices=("rk4", "euler", "implicitfast", "implicit"),
+        help="MuJoCo integrator (default rk4)",
+    )
+    group.add_argument(
+        "--window",
+        type=float,
+        nargs="+",
+        metavar="S",
+        help="metric window START [END] in s (default 1 s to the end)",
+    )
+    group.add_argument(
+        "--name", help="scenario name (default from the file, or trajectory-controller)"
+    )
+
+
+def _number_list(text: str, flag: str) -> float | list[float]:
+    values: list[float] = []
+    for part in text.split(","):
+        try:
+            values.append(float(part))
+        except ValueError:
+            raise ConfigError(f"{flag}: {part.strip()!r} is not a number") from None
+    return values[0] if len(values) == 1 else values
+
+
+def _param_value(text: str) -> Any:
+    try:
+        value = float(text)
+    except ValueError:
+        return text
+    return value if math.isfinite(value) or text.lower() in ("nan", "inf", "-inf") else text
+
+
+def _overrides(args: argparse.Namespace) -> dict[str, Any]:
+    arm: dict[str, Any] = {}
+    if args.links is not None:
+        arm["links"] = args.links
+    if args.lengths is not None:
+        arm["lengths"] = _number_list(args.lengths, "--lengths")
+    if args.masses is not None:
+        arm["masses"] = _number_list(args.masses, "--masses")
+    if args.plane is not None:
+        arm["plane"] = args.plane
+    trajectory: dict[str, Any] = {}
+    if args.trajectory is not None:
+        if args.trajectory.lower().endswith(".csv") or Path(args.trajectory).is_file():
+            trajectory = {"name": "csv", "params": {"path": args.trajectory}}
+        else:
+            trajectory = {"name": args.trajectory}
+    for item in args.param:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"--param expects KEY=VALUE, got {item!r}")
+        trajectory.setdefault("params", {})[key.strip()] = _param_value(value.strip())
+    controller: dict[str, Any] = {}
+    for key in ("controller", "reduction", "split"):
+        value = getattr(args, key)
+        if value is not None:
+            controller["name" if key == "controller" else key] = value
+    if args.gains is not None:
+        controller["gains"] = args.gains
+    if args.kp is not None or args.ki is not None:
+        controller["gains"] = {k: v for k, v in (("kp", args.kp), ("ki", args.ki)) if v is not None}
+    sim: dict[str, Any] = {}
+    for key in ("duration", "dt", "substeps", "integrator", "window"):
+        value = getattr(args, key)
+        if value is not None:
+            sim[key] = value
+    out: dict[str, Any] = {}
+    for key, section in (
+        ("arm", arm),
+        ("trajectory", trajectory),
+        ("controller", controller),
+        ("sim", sim),
+    ):
+        if section:
+            out[key] = section
+    if args.name is not None:
+        out["name"] = args.name
+    return out
+
+
+def scenario_from_args(args: argparse.Namespace) -> Scenario:
+    """The validated scenario the file (if any) and the flags describe together."""
+    base: dict[str, Any] = load_scenario_file(args.scenario) if args.scenario else {}
+    overrides = _overrides(args)
+    # A named gain set in the file is replaced, not merged, by --kp/--ki.
+    if "gains" in overrides.get("controller", {}) and isinstance(
+        base.get("controller", {}).get("gains"), str
+    ):
+        base["controller"] = {k: v for k, v in base["controller"].items() if k != "gains"}
+    # --links without --lengths repeats a single file length rather than clashing with a list.
+    if "links" in overrides.get("arm", {}) and "lengths" not in overrides.get("arm", {}):
+        for key in ("lengths", "masses", "initial_angles"):
+            value = base.get("arm", {}).get(key)
+            if isinstance(value, list) and len(value) != overrides["arm"]["links"]:
+                raise ConfigError(
+                    f"--links {overrides['arm']['links']} contradicts the "
+                    f"{len(value)} {key} in {args.scenario}"
+                )
+    merged = merge_mappings(base, overrides)
+    if "name" not in merged:
+        trajectory = merged.get("trajectory", {}).get("name", "circle")
+        if trajectory == "csv":
+            trajectory = Path(str(merged["trajectory"]["params"].get("path", "csv"))).stem
+        merged["name"] = f"{trajectory}-{merged.get('controller', {}).get('name', 'virtual-link')}"
+    source = str(args.scenario) if args.scenario else "command line"
+    return scenario_from_mapping(merged, source=source)

@@ -1,0 +1,335 @@
+r"""The virtual-link controller of Sutar et al. (2013), Section IV, for N >= 2 links.
+
+The controller sees the arm as two links. Distal links are folded, two at a
+time from the tip inwards, into "virtual links" (Steps I-III, eqs. 7-12, and
+eqs. 13-15 for three links) until two remain (Step IV): one real and one
+virtual link (``split=1``, the paper's choice) or two virtual links. A PI on
+the tip-velocity error gives a tip effort F (Fig. 8); the virtual 2-link arm's
+Jacobian transpose (the moduli mu13-mu16 of eq. 18) turns F into the two
+virtual-joint torques, and the chain rule of the virtual joint angles
+distributes those to the real joints, holding each virtual link's length
+constant as the paper does. For three equal links this is exactly
+tau1 = mu13 Fx + mu14 Fy, tau2 = (mu13 - mu15) Fx + (mu14 - mu16) Fy and
+tau3 = 0.5 tau2 (the 0.5 modulus at the zeta1 junction, eq. 15).
+
+Every function here is pure and broadcasts over leading batch axes.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+from typing import Any, ClassVar, NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from vlctrl.compiled import CompiledLaw
+from vlctrl.errors import ConfigError
+from vlctrl.kernels import TIP_PI_DIAGNOSTICS, VIRTUAL_LINK_MAP, tip_pi_scratch_size
+from vlctrl.kinematics import joint_positions, tip_velocity
+from vlctrl.pi import DiscretePI
+from vlctrl.trajectories import Trajectory
+
+__all__ = [
+    "Controller",
+    "VirtualArm",
+    "VirtualLinkController",
+    "fold_links",
+    "reduce_chain",
+    "virtual_angle_jacobian",
+    "virtual_jacobian",
+    "virtual_link_torques",
+]
+
+FloatArray = NDArray[np.float64]
+
+
+class VirtualArm(NamedTuple):
+    """The equivalent 2-link arm: link lengths [m] and joint angles [rad].
+
+    ``angles[0]`` is measured from the base x axis, ``angles[1]`` from the
+    first link's direction.
+    """
+
+    lengths: tuple[float, float]
+    angles: tuple[float, float]
+
+
+def fold_links(lengths: ArrayLike, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    r"""Fold a run of links into one virtual link (Section IV, Steps I-III).
+
+    Starting from the most distal pair, the last link (or virtual link) of
+    length L_v at angle alpha from its predecessor of length L is replaced by
+    one link of length
+
+        L_v' = sqrt(L^2 + L_v^2 + 2 L L_v cos(alpha))        (eqs. 8, 10, 12, 14)
+
+    making the angle zeta = atan2(L_v sin(alpha), L + L_v cos(alpha)) with L
+    (eqs. 7, 9, 11, 15: zeta is one angle of the triangle, zeta = alpha/2 only
+    when L = L_v). The new link's angle from the run's parent is then
+    q_prev + zeta. atan2 keeps the triangle's angle right for obtuse and
+    reflex configurations.
+
+    Args:
+        lengths: Link lengths of the run [m], shape ``(M,)``.
+        q: Joint angles of the run [rad], ``(..., M)``; ``q[..., 0]`` is the
+            first link's angle from the run's parent direction.
+
+    Returns:
+        ``(length, angle)``: the virtual link's length [m] and its angle from
+        the parent direction [rad], each of shape ``q.shape[:-1]``.
+    """
+    lengths_ = np.asarray(lengths, dtype=float)
+    q_ = np.asarray(q, dtype=float)
+    length = np.broadcast_to(lengths_[-1], q_.shape[:-1]).astype(float)
+    alpha = q_[..., -1]
+    for i in range(lengths_.shape[0] - 2, -1, -1):
+        proximal = lengths_[i]
+        zeta = np.arctan2(length * np.sin(alpha), proximal + length * np.cos(alpha))
+        length = np.sqrt(proximal**2 + length**2 + 2.0 * proximal * length * np.cos(alpha))
+        alpha = q_[..., i] + zeta
+    return length, alpha
+
+
+def _check_split(links: int, split: int) -> None:
+    if links < 2:
+        raise ConfigError(f"the virtual-link reduction needs at least 2 links, got {links}")
+    if not 1 <= split <= links - 1:
+        raise ConfigError(f"split must be in 1..{links - 1} for {links} links, got {split}")
+
+
+def _reduce_arrays(lengths: FloatArray, q: FloatArray, split: int) -> tuple[FloatArray, FloatArray]:
+    """Batched reduction: virtual lengths and angles, each ``(..., 2)``."""
+    first_length, first_angle = fold_links(lengths[:split], q[..., :split])
+    second_length, second_from_link_k = fold_links(lengths[split:], q[..., split:])
+    # The second run's angle is measured from real link `split`; refer it to the first virtual link.
+    second_angle = np.sum(q[..., :split], axis=-1) + second_from_link_k - first_angle
+    return (
+        np.stack([first_length, second_length], axis=-1),
+        np.stack([first_angle, second_angle], axis=-1),
+    )
+
+
+def reduce_chain(lengths: ArrayLike, q: ArrayLike, split: int = 1) -> VirtualArm:
+    """Reduce an N-link chain to its equivalent 2-link arm (Section IV, Steps I-IV).
+
+    Args:
+        lengths: Link lengths [m], ``(N,)``, N >= 2.
+        q: Joint angles [rad], ``(N,)``.
+        split: Real links in the first of the two links: 1 gives one real and
+            one virtual link (the paper's reduction), k > 1 two virtual links
+            made of links 1..k and k+1..N.
+
+    Returns:
+        The virtual arm, whose tip is the real tip.
+    """
+    lengths_ = np.asarray(lengths, dtype=float)
+    q_ = np.asarray(q, dtype=float)
+    if lengths_.ndim != 1 or q_.shape != lengths_.shape:
+        raise ConfigError(f"lengths and q must both be (N,), got {lengths_.shape} and {q_.shape}")
+    _check_split(lengths_.shape[0], split)
+    virtual_lengths, virtual_angles = _reduce_arrays(lengths_, q_, split)
+    return VirtualArm(
+        lengths=(float(virtual_lengths[0]), float(virtual_lengths[1])),
+        angles=(float(virtual_angles[0]), float(virtual_angles[1])),
+    )
+
+
+def virtual_jacobian(virtual_lengths: ArrayLike, virtual_angles: ArrayLike) -> FloatArray:
+    r"""Jacobian of the virtual 2-link arm's tip [m/rad], ``(..., 2, 2)`` (eqs. 17-18).
+
+    With phi1, phi2 the virtual joint angles (phi2 = theta2 + zeta1 for three
+    links) and L1, Lv the two lengths:
+
+        mu13 = -L1 sin(phi1) - Lv sin(phi1 + phi2)     mu15 = -L1 sin(phi1)
+        mu14 =  L1 cos(phi1) + Lv cos(phi1 + phi2)     mu16 =  L1 cos(phi1)
+
+    Eq. (17) is X' = mu13 phi1' + (mu13 - mu15) phi2' (Y' likewise with mu14, mu16),
+    so the Jacobian is [[mu13, mu13 - mu15], [mu14, mu14 - mu16]].
+    """
+    lv = np.asarray(virtual_lengths, dtype=float)
+    ang = np.asarray(virtual_angles, dtype=float)
+    l1, l2 = lv[..., 0], lv[..., 1]
+    phi1 = ang[..., 0]
+    phi12 = phi1 + ang[..., 1]
+    mu13 = -l1 * np.sin(phi1) - l2 * np.sin(phi12)
+    mu14 = l1 * np.cos(phi1) + l2 * np.cos(phi12)
+    mu15 = -l1 * np.sin(phi1)
+    mu16 = l1 * np.cos(phi1)
+    return np.stack(
+        [np.stack([mu13, mu13 - mu15], axis=-1), np.stack([mu14, mu14 - mu16], axis=-1)], axis=-2
+    )
+
+
+def virtual_angle_jacobian(lengths: ArrayLike, q: ArrayLike, split: int = 1) -> FloatArray:
+    r"""d(phi1, phi2)/d(theta) [-], ``(..., 2, N)``: the chain rule of the virtual joint angles.
+
+    A virtual link spanning real links a..b points along w = p_{b+1} - p_a.
+    Its absolute angle psi changes at rate 1 with every joint at or before
+    joint a, at rate w . (p_{b+1} - p_i) / |w|^2 with joint i inside the run
+    (the fold's zeta turning), and not at all with later joints; only the
+    angles enter, each virtual length being held constant as in the paper.
+    phi1 = psi1 and phi2 = psi2 - psi1. For three equal links this is
+    [[1, 0, 0], [0, 1, 0.5]]: phi2 = theta2 + theta3/2 (eq. 15).
+    """
+    lengths_ = np.asarray(lengths, dtype=float)
+    q_ = np.asarray(q, dtype=float)
+    n = lengths_.shape[0]
+    _check_split(n, split)
+    p = joint_positions(lengths_, q_)  # (..., N+1, 2)
+
+    def run_rates(start: int, stop: int) -> FloatArray:
+        # joints are 0-based; the run is links start..stop-1, from p[start] to p[stop]
+        w = p[..., stop, :] - p[..., start, :]
+        lever = p[..., stop : stop + 1, :] - p[..., :n, :]  # (..., N, 2)
+        rates = np.einsum("...d,...id->...i", w, lever) / np.sum(w * w, axis=-1)[..., None]
+        index = np.arange(n)
+        rates = np.where(index <= start, 1.0, rates)
+        return np.where(index >= stop, 0.0, rates)
+
+    psi1 = run_rates(0, split)
+    psi2 = run_rates(split, n)
+    return np.stack([psi1, psi2 - psi1], axis=-2)
+
+
+def virtual_link_torques(
+    lengths: ArrayLike, q: ArrayLike, force: ArrayLike, split: int = 1
+) -> FloatArray:
+    r"""Joint torques [N*m], ``(..., N)``, for a tip effort ``force`` [N], ``(..., 2)``.
+
+    tau = S^T J_v^T F: J_v the virtual arm's Jacobian (eq. 18), S the chain
+    rule of the virtual joint angles (`virtual_angle_jacobian`).
+    """
+    lengths_ = np.asarray(lengths, dtype=float)
+    q_ = np.asarray(q, dtype=float)
+    virtual_lengths, virtual_angles = _reduce_arrays(lengths_, q_, split)
+    jv = virtual_jacobian(virtual_lengths, virtual_angles)
+    virtual_torques = np.einsum("...ji,...j->...i", jv, np.asarray(force, dtype=float))
+    chain = virtual_angle_jacobian(lengths_, q_, split)
+    return np.einsum("...ai,...a->...i", chain, virtual_torques)
+
+
+# ---------------------------------------------------------------------------
+# The controller interface and the paper's controller
+
+
+class Controller(abc.ABC):
+    """What the closed loop needs of a controller: reset, then torques each step.
+
+    ``q`` and ``qd`` are ``(N,)`` for one arm or ``(B, N)`` for a batch of B
+    identical arms; ``torques`` returns an array of the same shape. A
+    controller holds its own state (integrators) and knows nothing of logging:
+    recorders read `diagnostics` if they want its internals.
+    """
+
+    name: ClassVar[str] = "controller"
+
+    @abc.abstractmethod
+    def reset(self, q: FloatArray, qd: FloatArray) -> None:
+        """Clear internal state before a run starting at joint state (q, qd)."""
+
+    @abc.abstractmethod
+    def torques(self, t: float, q: FloatArray, qd: FloatArray) -> FloatArray:
+        """Joint torques [N*m] to apply over the step starting at time ``t`` [s]."""
+
+    def diagnostics(self) -> dict[str, FloatArray]:
+        """Internals of the last `torques` call, for recorders (may be empty)."""
+        return {}
+
+    def compiled(self) -> CompiledLaw | None:
+        """The same law for the compiled loop (`vlctrl.compiled`), or None if it has none.
+
+        Called after `reset`; the returned state continues from the controller's.
+        """
+        return None
+
+    def parameters(self) -> dict[str, Any]:
+        """The controller's settings as plain values, for results files."""
+        return {}
+
+
+@dataclass(frozen=True)
+class _LastStep:
+    q: FloatArray
+    force: FloatArray
+    integral: FloatArray
+
+
+class VirtualLinkController(Controller):
+    r"""The paper's controller: PI on tip-velocity error, mapped by the virtual 2-link arm.
+
+    Fig. 8 and Section IV: e = v_ref - v_tip, F = Kp e + Ki \int e dt (the
+    discrete PI of `vlctrl.pi`), tau = S^T J_v^T F (`virtual_link_torques`).
+
+    Args:
+        lengths: Real link lengths [m], ``(N,)``.
+        reference: The tip reference; its velocity is what the PI tracks.
+        pi: The discretised PI (gains and control step).
+        split: See `reduce_chain`.
+    """
+
+    name: ClassVar[str] = "virtual-link"
+
+    def __init__(
+        self, lengths: ArrayLike, reference: Trajectory, pi: DiscretePI, split: int = 1
+    ) -> None:
+        self.lengths = np.asarray(lengths, dtype=float)
+        _check_split(self.lengths.shape[0], split)
+        self.reference = reference
+        self.pi = pi
+        self.split = split
+        self._integral = np.zeros(2)
+        self._last: _LastStep | None = None
+
+    def reset(self, q: FloatArray, qd: FloatArray) -> None:
+        self._integral = np.zeros((*np.shape(q)[:-1], 2))
+        self._last = None
+
+    def tip_force(self, t: float, q: FloatArray, qd: FloatArray) -> FloatArray:
+        """Advance the PI one step and return its output F [N], ``(..., 2)``."""
+        tip_velocity_error = self.reference.velocity(t) - tip_velocity(self.lengths, q, qd)
+        force = self.pi.output(tip_velocity_error, self._integral)
+        self._last = _LastStep(q=np.array(q, dtype=float), force=force, integral=self._integral)
+        self._integral = self._integral + self.pi.dt * tip_velocity_error
+        return force
+
+    def torques(self, t: float, q: FloatArray, qd: FloatArray) -> FloatArray:
+        force = self.tip_force(t, q, qd)
+        return virtual_link_torques(self.lengths, q, force, self.split)
+
+    def diagnostics(self) -> dict[str, FloatArray]:
+        if self._last is None:
+            return {}
+        virtual_lengths, virtual_angles = _reduce_arrays(self.lengths, self._last.q, self.split)
+        return {
+            "force": self._last.force,
+            "integral": self._last.integral,
+            "virtual_lengths": virtual_lengths,
+            "virtual_angles": virtual_angles,
+        }
+
+    def parameters(self) -> dict[str, Any]:
+        return {
+            "kp": self.pi.kp,
+            "ki": self.pi.ki,
+            "split": self.split,
+            "pi_discretisation": "tustin",
+        }
+
+    def compiled(self) -> CompiledLaw | None:
+        if self._integral.shape != (2,):
+            return None  # batches run the numpy law
+        return tip_pi_compiled_law(
+            VIRTUAL_LINK_MAP, self.lengths, self.pi, self._integral, self.split
+        )
+
+
+def tip_pi_compiled_law(
+    torque_map: float, lengths: FloatArray, pi: DiscretePI, integral: FloatArray, split: int = 1
+) -> CompiledLaw:
+    """The arrays `vlctrl.kernels.tip_pi_law` runs for a tip-PI controller of one arm."""
+    params = np.concatenate([[torque_map, split, pi.direct, pi.integral_gain, pi.dt], lengths])
+    state = np.zeros(tip_pi_scratch_size(lengths.shape[0]))
+    state[:2] = integral
+    return CompiledLaw(params=params, state=state, diagnostics=TIP_PI_DIAGNOSTICS)

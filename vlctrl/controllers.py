@@ -1,0 +1,99 @@
+"""The registry of controllers: every controller ``--controller`` accepts, by name.
+
+A factory takes the run's `ControllerContext` and returns a fresh
+`vlctrl.controller.Controller`. The paper's virtual-link controller is
+registered here; baselines register themselves in their own modules, which
+`_load_all` imports so the registry is complete whichever module asks first.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import mujoco
+
+from vlctrl.config import ArmParams, ControllerSpec
+from vlctrl.controller import Controller, VirtualLinkController
+from vlctrl.errors import ConfigError
+from vlctrl.pi import DiscretePI
+from vlctrl.registry import Registry
+from vlctrl.trajectories import Trajectory
+
+__all__ = [
+    "CONTROLLERS",
+    "ControllerContext",
+    "check_options",
+    "controller_names",
+    "make_controller",
+]
+
+
+@dataclass(frozen=True)
+class ControllerContext:
+    """What a controller factory may use to build its controller.
+
+    Attributes:
+        spec: The controller's name, gains, reduction and options.
+        arm: The arm it controls (lengths, masses, ...).
+        reference: The tip reference trajectory.
+        dt: Control step [s].
+        model: The compiled MuJoCo model, for model-based controllers.
+    """
+
+    spec: ControllerSpec
+    arm: ArmParams
+    reference: Trajectory
+    dt: float
+    model: mujoco.MjModel
+
+
+ControllerFactory = Callable[[ControllerContext], Controller]
+CONTROLLERS: Registry[ControllerFactory] = Registry("controller")
+
+# Modules that register further controllers when imported.
+_PLUGIN_MODULES: tuple[str, ...] = ()
+
+
+def _load_all() -> None:
+    for module in _PLUGIN_MODULES:
+        importlib.import_module(module)
+
+
+def controller_names() -> tuple[str, ...]:
+    """Every registered controller name."""
+    _load_all()
+    return CONTROLLERS.names()
+
+
+def make_controller(context: ControllerContext) -> Controller:
+    """A fresh controller for ``context``; ConfigError for an unknown name."""
+    _load_all()
+    return CONTROLLERS.get(context.spec.name)(context)
+
+
+def check_options(
+    options: Mapping[str, Any], defaults: Mapping[str, Any], name: str
+) -> dict[str, Any]:
+    """Controller options with defaults filled in; ConfigError naming an unknown one."""
+    unknown = sorted(set(options) - set(defaults))
+    if unknown:
+        valid = ", ".join(defaults) if defaults else "none"
+        raise ConfigError(f"controller {name}: unknown option {unknown[0]!r} (valid: {valid})")
+    return {**defaults, **options}
+
+
+@CONTROLLERS.register(
+    "virtual-link", "the paper's: PI on tip velocity, virtual 2-link Jacobian map"
+)
+def _virtual_link(context: ControllerContext) -> Controller:
+    check_options(context.spec.options, {}, "virtual-link")
+    gains = context.spec.gains
+    return VirtualLinkController(
+        context.arm.lengths,
+        context.reference,
+        DiscretePI.from_gains(gains.kp, gains.ki, context.dt),
+        split=context.spec.resolved_split(context.arm.links),
+    )

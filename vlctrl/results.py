@@ -1,0 +1,54 @@
+"""One run's record, as written to metrics.json (and, one per run, to results.json)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from vlctrl.config import Scenario
+from vlctrl.metrics import Metrics
+
+__all__ = ["run_record", "versions"]
+
+
+def versions() -> dict[str, str]:
+    """Versions of vlctrl and of the libraries that decide its numbers."""
+    from vlctrl import __version__
+
+    return {"vlctrl": __version__, "mujoco": mujoco.__version__, "numpy": np.__version__}
+
+
+def run_record(
+    scenario: Scenario,
+    metrics: Metrics,
+    *,
+    controller_parameters: dict[str, Any],
+    trajectory_parameters: dict[str, Any],
+) -> dict[str, Any]:
+    """One run's scenario summary and metrics as plain, JSON-writable values.
+
+    Units are in the key names: ``_s`` seconds, ``_mm`` millimetres, ``_nm``
+    newton-metres, ``_m`` metres.
+    """
+    gains = scenario.controller.gains
+    return {
+        "scenario": scenario.name,
+        "controller": scenario.controller.name,
+        "controller_parameters": controller_parameters,
+        "reduction": scenario.controller.reduction,
+        "split": scenario.controller.resolved_split(scenario.arm.links),
+        "trajectory": scenario.trajectory.name,
+        "trajectory_parameters": trajectory_parameters,
+        "links": scenario.arm.links,
+        "lengths_m": list(scenario.arm.lengths),
+        "plane": scenario.arm.plane,
+        "gains": {"kp": gains.kp, "ki": gains.ki, "name": gains.name},
+        "dt_s": scenario.sim.dt,
+        "substeps": scenario.sim.substeps,
+        "integrator": scenario.sim.integrator,
+        "duration_s": scenario.sim.duration,
+        **metrics.to_json(),
+        "versions": versions(),
+    }

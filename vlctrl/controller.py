@@ -18,7 +18,6 @@ Every function here is pure and broadcasts over leading batch axes.
 from __future__ import annotations
 
 import abc
-from dataclasses import dataclass
 from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
@@ -157,9 +156,32 @@ def virtual_jacobian(virtual_lengths: ArrayLike, virtual_angles: ArrayLike) -> F
     mu14 = l1 * np.cos(phi1) + l2 * np.cos(phi12)
     mu15 = -l1 * np.sin(phi1)
     mu16 = l1 * np.cos(phi1)
-    return np.stack(
-        [np.stack([mu13, mu13 - mu15], axis=-1), np.stack([mu14, mu14 - mu16], axis=-1)], axis=-2
-    )
+    jacobian = np.empty((*phi1.shape, 2, 2))
+    jacobian[..., 0, 0], jacobian[..., 0, 1] = mu13, mu13 - mu15
+    jacobian[..., 1, 0], jacobian[..., 1, 1] = mu14, mu14 - mu16
+    return jacobian
+
+
+def _angle_rates(p: FloatArray, split: int) -> FloatArray:
+    """`virtual_angle_jacobian` from the joint positions ``p`` (``(..., N+1, 2)``)."""
+    n = p.shape[-2] - 1
+
+    def run_rates(start: int, stop: int) -> FloatArray:
+        # joints are 0-based; the run is links start..stop-1, from p[start] to p[stop]
+        rates = np.zeros((*p.shape[:-2], n))
+        rates[..., : start + 1] = 1.0  # joints at or before the run turn it rigidly
+        if stop > start + 1:  # joints inside it turn it by w . lever / |w|^2
+            w = p[..., stop : stop + 1, :] - p[..., start : start + 1, :]  # (..., 1, 2)
+            lever = p[..., stop : stop + 1, :] - p[..., start + 1 : stop, :]
+            rates[..., start + 1 : stop] = (lever * w).sum(axis=-1) / (w * w).sum(axis=-1)
+        return rates
+
+    psi1 = run_rates(0, split)
+    psi2 = run_rates(split, n)
+    chain = np.empty((*psi1.shape[:-1], 2, n))
+    chain[..., 0, :] = psi1  # phi1 = psi1
+    chain[..., 1, :] = psi2 - psi1  # phi2 = psi2 - psi1
+    return chain
 
 
 def virtual_angle_jacobian(lengths: ArrayLike, q: ArrayLike, split: int = 1) -> FloatArray:
@@ -174,23 +196,26 @@ def virtual_angle_jacobian(lengths: ArrayLike, q: ArrayLike, split: int = 1) -> 
     [[1, 0, 0], [0, 1, 0.5]]: phi2 = theta2 + theta3/2 (eq. 15).
     """
     lengths_ = np.asarray(lengths, dtype=float)
-    q_ = np.asarray(q, dtype=float)
-    n = lengths_.shape[0]
-    _check_split(n, split)
-    p = joint_positions(lengths_, q_)  # (..., N+1, 2)
+    _check_split(lengths_.shape[0], split)
+    return _angle_rates(joint_positions(lengths_, q), split)
 
-    def run_rates(start: int, stop: int) -> FloatArray:
-        # joints are 0-based; the run is links start..stop-1, from p[start] to p[stop]
-        w = p[..., stop, :] - p[..., start, :]
-        lever = p[..., stop : stop + 1, :] - p[..., :n, :]  # (..., N, 2)
-        rates = np.einsum("...d,...id->...i", w, lever) / np.sum(w * w, axis=-1)[..., None]
-        index = np.arange(n)
-        rates = np.where(index <= start, 1.0, rates)
-        return np.where(index >= stop, 0.0, rates)
 
-    psi1 = run_rates(0, split)
-    psi2 = run_rates(split, n)
-    return np.stack([psi1, psi2 - psi1], axis=-2)
+def _chord_arm(p: FloatArray, split: int) -> tuple[FloatArray, FloatArray]:
+    """The virtual arm's lengths and angles, each ``(..., 2)``, from the joint positions.
+
+    A folded run of links is the chord from its first joint to its end (the
+    L_v' and zeta of `fold_links` give exactly that chord's length and
+    direction), so the torque map, which needs the joint positions anyway,
+    reads the virtual arm off them rather than folding link by link.
+    """
+    n = p.shape[-2] - 1
+    starts = p[..., 0 : split + 1 : split, :]  # p_0 and p_split, (..., 2, 2)
+    ends = p[..., split :: n - split, :]  # p_split and p_N (the tip)
+    chords = ends - starts
+    lengths = np.hypot(chords[..., 0], chords[..., 1])
+    angles = np.arctan2(chords[..., 1], chords[..., 0])  # absolute: psi1, psi2
+    angles[..., 1] -= angles[..., 0]  # phi2 = psi2 - psi1
+    return lengths, angles
 
 
 def virtual_link_torques(
@@ -202,12 +227,16 @@ def virtual_link_torques(
     rule of the virtual joint angles (`virtual_angle_jacobian`).
     """
     lengths_ = np.asarray(lengths, dtype=float)
-    q_ = np.asarray(q, dtype=float)
-    virtual_lengths, virtual_angles = _reduce_arrays(lengths_, q_, split)
-    jv = virtual_jacobian(virtual_lengths, virtual_angles)
-    virtual_torques = np.einsum("...ji,...j->...i", jv, np.asarray(force, dtype=float))
-    chain = virtual_angle_jacobian(lengths_, q_, split)
-    return np.einsum("...ai,...a->...i", chain, virtual_torques)
+    _check_split(lengths_.shape[0], split)
+    p = joint_positions(lengths_, q)
+    jv = virtual_jacobian(*_chord_arm(p, split))
+    f = np.asarray(force, dtype=float)
+    virtual_torques = jv[..., 0, :] * f[..., 0, None] + jv[..., 1, :] * f[..., 1, None]  # J_v^T F
+    chain = _angle_rates(p, split)
+    return (
+        chain[..., 0, :] * virtual_torques[..., 0, None]
+        + chain[..., 1, :] * virtual_torques[..., 1, None]
+    )
 
 
 # ---------------------------------------------------------------------------
@@ -249,8 +278,7 @@ class Controller(abc.ABC):
         return {}
 
 
-@dataclass(frozen=True)
-class _LastStep:
+class _LastStep(NamedTuple):  # a NamedTuple: made every step, and cheaper than a dataclass
     q: FloatArray
     force: FloatArray
     integral: FloatArray

@@ -27,7 +27,7 @@ FloatArray = NDArray[np.float64]
 
 def absolute_angles(q: ArrayLike) -> FloatArray:
     """Cumulative link angles theta_1, theta_1+theta_2, ... [rad], shape ``(..., N)``."""
-    return np.cumsum(np.asarray(q, dtype=float), axis=-1)
+    return np.asarray(q, dtype=float).cumsum(axis=-1)
 
 
 def joint_positions(lengths: ArrayLike, q: ArrayLike) -> FloatArray:
@@ -37,9 +37,11 @@ def joint_positions(lengths: ArrayLike, q: ArrayLike) -> FloatArray:
     """
     lengths_ = np.asarray(lengths, dtype=float)
     phi = absolute_angles(q)
-    steps = np.stack([lengths_ * np.cos(phi), lengths_ * np.sin(phi)], axis=-1)
-    zero = np.zeros((*steps.shape[:-2], 1, 2))
-    return np.concatenate([zero, np.cumsum(steps, axis=-2)], axis=-2)
+    shape = np.broadcast_shapes(lengths_.shape, phi.shape)
+    p = np.zeros((*shape[:-1], shape[-1] + 1, 2))
+    (lengths_ * np.cos(phi)).cumsum(axis=-1, out=p[..., 1:, 0])
+    (lengths_ * np.sin(phi)).cumsum(axis=-1, out=p[..., 1:, 1])
+    return p
 
 
 def tip_position(lengths: ArrayLike, q: ArrayLike) -> FloatArray:
@@ -64,9 +66,19 @@ def tip_jacobian(lengths: ArrayLike, q: ArrayLike) -> FloatArray:
 
 
 def tip_velocity(lengths: ArrayLike, q: ArrayLike, qd: ArrayLike) -> FloatArray:
-    """Tip velocity [m/s], shape ``(..., 2)`` (eq. 6)."""
-    jac = tip_jacobian(lengths, q)
-    return np.einsum("...ij,...j->...i", jac, np.asarray(qd, dtype=float))
+    """Tip velocity [m/s], shape ``(..., 2)`` (eq. 6).
+
+    The tip Jacobian times qd, summed link by link: link i, at absolute angle
+    phi_i, turns at the absolute rate phi_i' = theta_1' + ... + theta_i' and
+    moves the tip by L_i phi_i' (-sin phi_i, cos phi_i).
+    """
+    lengths_ = np.asarray(lengths, dtype=float)
+    phi = absolute_angles(q)
+    sweep = lengths_ * absolute_angles(qd)  # L_i phi_i'
+    velocity = np.empty((*np.broadcast_shapes(sweep.shape, phi.shape)[:-1], 2))
+    velocity[..., 0] = -(sweep * np.sin(phi)).sum(axis=-1)
+    velocity[..., 1] = (sweep * np.cos(phi)).sum(axis=-1)
+    return velocity
 
 
 def reach(lengths: ArrayLike) -> tuple[float, float]:

@@ -5,24 +5,38 @@ tuning use. Each scenario gives one `SweepResult` (its metrics record, or the
 error that stopped it), in the order given, whatever executor ran it; a
 scenario that fails or diverges is reported in its own result and does not
 stop the others.
+
+Scenarios that can share a combined MuJoCo model (`vlctrl.batch.batch_key`:
+same link count, integrator, steps and gravity, same controller kind) are
+grouped, each group cut into units of at most `vlctrl.batch.max_batch_size`
+arms and into at least as many units as the executor runs at once, and each
+unit is run as one batch (`vlctrl.batch.run_batch`) on an executor
+(`vlctrl.executors`). A batched arm's numbers depend only on its scenario,
+so the results are the same, bit for bit but for ``wall_time_s``, whatever
+the executor, the worker count and the cut; they equal those of single runs
+(`run_one`) to rounding.
 """
 
 from __future__ import annotations
 
-import os
+import math
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
+from vlctrl.batch import batch_key, max_batch_size, run_batch
 from vlctrl.config import Scenario
 from vlctrl.errors import VlctrlError
+from vlctrl.executors import EXECUTOR_NAMES, check_executor, open_executor
+from vlctrl.metrics import Metrics
 from vlctrl.results import run_record
-from vlctrl.runner import run_scenario
+from vlctrl.runner import Prepared, prepare, run_scenario
 
-__all__ = ["EXECUTORS", "SweepResult", "run_many", "run_one"]
+__all__ = ["EXECUTORS", "SweepResult", "plan_units", "run_many", "run_one", "run_unit"]
 
-EXECUTORS = ("local",)
+EXECUTORS = EXECUTOR_NAMES
 
 
 @dataclass(frozen=True)
@@ -41,18 +55,71 @@ class SweepResult:
 
 
 def run_one(scenario: Scenario) -> SweepResult:
-    """Run one scenario, turning a `VlctrlError` into a failed result."""
+    """Run one scenario alone (no batching), turning a `VlctrlError` into a failed result."""
     try:
         result = run_scenario(scenario)
     except VlctrlError as exc:
         return SweepResult(scenario, None, str(exc))
+    return _result(result.prepared, result.metrics)
+
+
+def _result(prepared: Prepared, metrics: Metrics) -> SweepResult:
     record = run_record(
-        scenario,
-        result.metrics,
-        controller_parameters=result.prepared.controller.parameters(),
-        trajectory_parameters=result.prepared.reference.parameters(),
+        prepared.scenario,
+        metrics,
+        controller_parameters=prepared.controller.parameters(),
+        trajectory_parameters=prepared.reference.parameters(),
     )
-    return SweepResult(scenario, record)
+    return SweepResult(prepared.scenario, record)
+
+
+def run_unit(scenarios: Sequence[Scenario]) -> list[SweepResult]:
+    """Run scenarios sharing a batch key as one batch; a scenario that fails to prepare fails alone.
+
+    This is what an executor's worker runs.
+    """
+    results: list[SweepResult | None] = []
+    prepared: list[Prepared] = []
+    for scenario in scenarios:
+        try:
+            prepared.append(prepare(scenario))
+            results.append(None)
+        except VlctrlError as exc:
+            results.append(SweepResult(scenario, None, str(exc)))
+    try:
+        runs = iter(run_batch(prepared))
+    except VlctrlError:  # they cannot share a model after all: run them one by one
+        pairs = zip(results, scenarios, strict=True)
+        return [result or run_one(scenario) for result, scenario in pairs]
+    out = []
+    for result in results:
+        if result is None:
+            run = next(runs)
+            result = _result(run.prepared, run.metrics)
+        out.append(result)
+    return out
+
+
+def plan_units(scenarios: Sequence[Scenario], slots: int = 1) -> list[list[int]]:
+    """Indices of ``scenarios`` cut into batch units, largest first.
+
+    Each `vlctrl.batch.batch_key` group is cut into pieces of at most
+    `vlctrl.batch.max_batch_size` arms, and into at least ``slots`` pieces
+    (while it has that many scenarios) so that every worker gets a share.
+    """
+    groups: dict[tuple[object, ...], list[int]] = {}
+    for index, scenario in enumerate(scenarios):
+        groups.setdefault(batch_key(scenario), []).append(index)
+    units: list[list[int]] = []
+    for indices in groups.values():
+        cap = max_batch_size(scenarios[indices[0]].arm.links)
+        pieces = max(math.ceil(len(indices) / cap), min(slots, len(indices)))
+        units.extend(part.tolist() for part in np.array_split(np.asarray(indices), pieces))
+    work = [
+        len(unit) * scenarios[unit[0]].sim.steps * scenarios[unit[0]].arm.links for unit in units
+    ]
+    order = sorted(range(len(units)), key=lambda i: -work[i])
+    return [units[i] for i in order]
 
 
 def run_many(
@@ -62,28 +129,32 @@ def run_many(
     workers: int | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> list[SweepResult]:
-    """Run every scenario; results in input order.
+    """Run every scenario, batched; results in input order.
 
     Args:
         scenarios: What to run.
-        executor: ``"local"``: a process pool on this machine.
-        workers: Processes (default: the CPU count); 1 runs in this process.
-        progress: Called with (done, total) after each scenario.
+        executor: One of `EXECUTORS`: ``"local"``, a process pool on this
+            machine; ``"dask"``, a dask.distributed cluster (see `vlctrl.executors`).
+        workers: Worker processes (default: the CPU count); ``local`` with 1
+            runs in this process.
+        progress: Called with (done, total) each time a unit of scenarios finishes.
+
+    Raises:
+        ConfigError: for an unknown executor or an unusable worker count.
     """
-    if executor not in EXECUTORS:
-        raise VlctrlError(f"unknown executor {executor!r} (valid: {', '.join(EXECUTORS)})")
     total = len(scenarios)
-    workers = workers or os.cpu_count() or 1
-    results: list[SweepResult] = []
-    if workers == 1 or total <= 1:
-        for scenario in scenarios:
-            results.append(run_one(scenario))
+    check_executor(executor, workers)
+    if not total:
+        return []
+    results: list[SweepResult | None] = [None] * total
+    done = 0
+    with open_executor(executor, workers, tasks=total) as pool:
+        units = plan_units(scenarios, pool.slots)
+        batches = [[scenarios[i] for i in unit] for unit in units]
+        for unit_index, unit_results in pool.map_unordered(run_unit, batches):
+            for index, result in zip(units[unit_index], unit_results, strict=True):
+                results[index] = result
+            done += len(unit_results)
             if progress:
-                progress(len(results), total)
-        return results
-    with ProcessPoolExecutor(max_workers=min(workers, total)) as pool:
-        for result in pool.map(run_one, scenarios):
-            results.append(result)
-            if progress:
-                progress(len(results), total)
-    return results
+                progress(done, total)
+    return [result for result in results if result is not None]

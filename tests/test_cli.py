@@ -12,7 +12,7 @@ import pytest
 
 from vlctrl.cli import main
 
-SHORT = ["--duration", "0.5", "--window", "0.2"]
+SHORT = ["--duration", "0.5", "--window", "0.2", "--no-figures"]
 
 
 def run_cli(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:

@@ -16,7 +16,18 @@ from typing import Any
 
 from vlctrl.errors import ConfigError, OutputExistsError
 
-__all__ = ["atomic_write_bytes", "atomic_write_json", "atomic_write_text", "prepare_output_dir"]
+__all__ = [
+    "atomic_write_bytes",
+    "atomic_write_json",
+    "atomic_write_text",
+    "prepare_output_dir",
+    "publish_temporary",
+]
+
+# mkstemp creates files readable by their owner only; outputs get the usual umask-based mode.
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+FILE_MODE = 0o666 & ~_UMASK
 
 
 def prepare_output_dir(path: str | Path, *, force: bool, products: Iterable[str] = ()) -> Path:
@@ -63,11 +74,17 @@ def atomic_write_bytes(path: str | Path, payload: bytes) -> Path:
     try:
         with os.fdopen(handle, "wb") as stream:
             stream.write(payload)
-        os.replace(temporary, target)
+        publish_temporary(temporary, target)
     except BaseException:
         Path(temporary).unlink(missing_ok=True)
         raise
     return target
+
+
+def publish_temporary(temporary: str | Path, target: str | Path) -> None:
+    """Give a finished temporary file the usual permissions and rename it to ``target``."""
+    os.chmod(temporary, FILE_MODE)
+    os.replace(temporary, target)
 
 
 def atomic_write_text(path: str | Path, text: str) -> Path:

@@ -10,7 +10,7 @@ import numpy as np
 from vlctrl.config import Scenario
 from vlctrl.metrics import Metrics
 
-__all__ = ["run_record", "versions"]
+__all__ = ["describe_scenario", "run_record", "versions"]
 
 
 def versions() -> dict[str, str]:
@@ -52,3 +52,15 @@ def run_record(
         **metrics.to_json(),
         "versions": versions(),
     }
+
+
+def describe_scenario(scenario: Scenario) -> str:
+    """One line saying what a scenario runs: controller, trajectory, arm, gains, duration, step."""
+    from vlctrl.gains import describe_gains
+
+    s, gains = scenario, scenario.controller.gains
+    return (
+        f"{s.controller.name} on {s.trajectory.name}, {s.arm.links} links ({s.arm.plane} plane), "
+        f"gains {gains.name} ({describe_gains(s.controller.name, gains)}), {s.sim.duration:g} s at "
+        f"dt={s.sim.dt:g} s ({s.sim.integrator})"
+    )

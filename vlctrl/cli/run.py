@@ -1,4 +1,9 @@
-"""``vlctrl run``: one closed-loop run, written to DIR/metrics.json with its scenario and model."""
+"""``vlctrl run``: one closed-loop run, written to DIR/metrics.json with its scenario and model.
+
+By default the run also writes DIR/run.mcap (the MCAP log, `vlctrl.recorders`)
+and the paper's figures (`vlctrl.figures`); a run that fails part way still
+finishes its log and writes its metrics.
+"""
 
 from __future__ import annotations
 
@@ -11,18 +16,23 @@ from typing import Any
 
 import tomli_w
 
+from vlctrl import figures
 from vlctrl.cli.scenario_args import add_scenario_arguments, scenario_from_args
-from vlctrl.closed_loop import Recording, Sample, run_closed_loop
+from vlctrl.closed_loop import Recorder, Recording, Sample, run_closed_loop
 from vlctrl.config import Scenario, scenario_to_mapping
 from vlctrl.metrics import Metrics, compute_metrics
 from vlctrl.outputs import atomic_write_json, atomic_write_text, prepare_output_dir
-from vlctrl.results import run_record
-from vlctrl.runner import Prepared, prepare
+from vlctrl.recorders import DEFAULT_LOG_RATE_HZ, McapRecorder, log_stride
+from vlctrl.results import describe_scenario, run_record
+from vlctrl.runner import Prepared, RunResult, prepare
 
 __all__ = ["register"]
 
 EXIT_DIVERGED = 3
-PRODUCTS = ("metrics.json", "scenario.toml", "model.xml")
+RUN_FILES = ("metrics.json", "scenario.toml", "model.xml")
+LOG_FILE = "run.mcap"
+# Everything `run` may write: --force removes these (and only these) from DIR first.
+PRODUCTS = (*RUN_FILES, LOG_FILE, *figures.PRODUCTS)
 
 
 def register(subparsers: Any) -> None:
@@ -32,7 +42,9 @@ def register(subparsers: Any) -> None:
         help="run one scenario and write its metrics",
         description="Run one closed-loop scenario (a scenario file and/or flags) and write "
         "DIR/metrics.json, DIR/scenario.toml (the resolved scenario, rerunnable) and "
-        "DIR/model.xml (the MJCF that ran).",
+        "DIR/model.xml (the MJCF that ran), and by default DIR/run.mcap (a log for Foxglove "
+        "and `vlctrl inspect`) and the figures trajectory.png, error.png, strobe.png and "
+        "animation.gif.",
     )
     add_scenario_arguments(parser)
     parser.add_argument(
@@ -41,6 +53,18 @@ def register(subparsers: Any) -> None:
     parser.add_argument(
         "--force", action="store_true", help="overwrite the outputs of an earlier run in DIR"
     )
+    group = parser.add_argument_group("log and figures")
+    group.add_argument(
+        "--log-rate",
+        type=float,
+        default=DEFAULT_LOG_RATE_HZ,
+        metavar="HZ",
+        help=f"MCAP log rate in Hz, a whole number of control steps apart "
+        f"(default {DEFAULT_LOG_RATE_HZ:g})",
+    )
+    group.add_argument("--no-log", action="store_true", help=f"do not write DIR/{LOG_FILE}")
+    group.add_argument("--no-figures", action="store_true", help="do not write the figures")
+    group.add_argument("--svg", action="store_true", help="also write the still figures as SVG")
     parser.set_defaults(handler=handle)
 
 
@@ -84,13 +108,7 @@ def write_run(out: Path, prepared: Prepared, metrics: Metrics) -> dict[str, Any]
 
 def summary(prepared: Prepared, metrics: Metrics) -> str:
     """A few lines saying what ran and how it scored."""
-    s = prepared.scenario
-    gains = s.controller.gains
-    lines = [
-        f"{s.controller.name} on {s.trajectory.name}, {s.arm.links} links ({s.arm.plane} plane), "
-        f"gains {gains.name} (kp={gains.kp:g}, ki={gains.ki:g}), {s.sim.duration:g} s at "
-        f"dt={s.sim.dt:g} s ({s.sim.integrator})",
-    ]
+    lines = [describe_scenario(prepared.scenario)]
     if metrics.samples_in_window:
         mx, rms = metrics.max_abs_error_mm, metrics.rms_error_mm
         start, end = metrics.window_s
@@ -109,20 +127,32 @@ def handle(args: argparse.Namespace) -> int:
     """Run the scenario the arguments describe."""
     scenario = scenario_from_args(args)
     out = args.out if args.out is not None else Path("runs") / scenario.name
+    if not args.no_log:
+        log_stride(args.log_rate, scenario.sim.dt)  # a bad --log-rate fails before any output
     prepared = prepare(scenario)
     out = prepare_output_dir(out, force=args.force, products=PRODUCTS)
     final = _FinalRecording()
+    recorders: list[Recorder] = [final]
+    log = None
+    if not args.no_log:
+        log = McapRecorder(out / LOG_FILE, prepared, rate_hz=args.log_rate)
+        # The compiled loop returns to Python at the gcd of the strides: keep it the log's.
+        final.every = log.every
+        recorders.append(log)
     try:
         run_closed_loop(
             prepared.model,
             prepared.controller,
             scenario.sim.steps,
             reference=prepared.reference,
-            recorders=[final],
+            recorders=recorders,
             substeps=scenario.sim.substeps,
         )
     finally:
-        # Whatever happened, what was recorded is scored and written.
+        # Whatever happened, what was recorded is scored and written (the loop has
+        # already finished the log); a log the loop never started is removed.
+        if log is not None and not log.finished:
+            log.discard()
         if final.recording is not None:
             metrics = compute_metrics(
                 final.recording,
@@ -131,8 +161,12 @@ def handle(args: argparse.Namespace) -> int:
                 scenario.sim.resolved_window(),
             )
             write_run(out, prepared, metrics)
+    written = [*RUN_FILES, *([LOG_FILE] if log is not None else [])]
+    if not args.no_figures and final.recording is not None:
+        result = RunResult(prepared, final.recording, metrics)
+        written += [path.name for path in figures.write_run_figures(out, result, svg=args.svg)]
     print(summary(prepared, metrics))
-    print(f"  wrote {out}/: {', '.join(PRODUCTS)}")
+    print(f"  wrote {out}/: {', '.join(written)}")
     if metrics.diverged:
         print(f"vlctrl run: the run diverged: {metrics.reason}", file=sys.stderr)
         return EXIT_DIVERGED

@@ -1,0 +1,626 @@
+r"""The reference integrator: the paper's arm and controller as bond graphs (Figs. 2 and 8).
+
+This is the independent model the MuJoCo arm is validated against. It shares
+no dynamics code with the MuJoCo path: the plant is built from bond-graph
+elements (`vlctrl.bondgraph`) whose MTF moduli are computed here, and
+integrated by scipy. What it shares with the MuJoCo run is the input, not
+the physics: the `ArmParams` (lengths, masses, rod inertias, armature,
+damping, plane, gravity, initial angles), the reference trajectory
+(`vlctrl.trajectories`) and the discrete PI (`vlctrl.pi.DiscretePI`).
+
+The plant (Fig. 2, Table II, for N links). Per joint i: a 1-junction of the
+relative joint rate theta_i' carrying the joint torque Se, the joint inertia
+I (armature) and the joint resistance R, and an integrator giving theta_i.
+Per link k: x and y CG-velocity 1-junctions with the link mass I (and the
+gravity Se -m g on y when the plane is vertical), fed by 0-junctions that
+sum MTF-transformed joint rates, and an angular-velocity 1-junction with the
+rod inertia m L^2/12 fed by a 0-junction summing the joint rates. The tip
+velocity is summed the same way and integrated to Xtip_act, Ytip_act. The MTF
+from joint i to point P has modulus
+
+    mu_x = -(y_P - y_i),   mu_y = x_P - x_i      (P a CG or the tip, i <= P's link)
+
+which for three links are Table II's mu1-mu12: the joint-1 column is the
+table (mu9 = -0.5 L1 s1, mu5 = -L1 s1 - 0.5 L2 s12, ...), the other columns
+the differences the paper's junction structure forms (e.g. mu1 - mu10).
+
+Two formulations of the dependent CG inertias, which the SCAP puts in
+derivative causality once the joint inertias take integral causality:
+
+* ``"pads"``: the paper's soft pads (Section III): a stiff C and an R in
+  parallel between each summing 0-junction and its CG inertia (and rod
+  inertia), so that every I is integral; a stiffness artefact remains (the
+  pads start relaxed, so a link's weight reaches the joints only after the
+  pad's time constant, and the masses lag the kinematics by about F/K);
+* ``"exact"``: no pads; the dependent inertias and the joint inertias form
+  one I-field whose mass matrix M = M_joint + T^T M_link T is assembled from
+  the MTF moduli (`vlctrl.bondgraph.ifield`), so there is no artefact.
+
+The controller (Fig. 8). The virtual 2-link arm as a bond graph: flow
+sources carry the measured joint rates into joint 1-junctions; 0-junctions
+form the virtual joint rates phi_a' through the chain rule of the virtual
+angles (the MTF ``mu_zeta1`` at the 1-junction ``zeta1`` is the paper's 0.5
+for three equal links, eq. 15; for other lengths it is the chain-rule rate
+of `vlctrl.controller.virtual_angle_jacobian`); the MTFs mu13, mu13 - mu15,
+mu14, mu14 - mu16 (eq. 18) lead to the virtual tip, where the PI output
+(Fx, Fy) is an effort source. The joint torques are the efforts the graph
+returns to the rate sources, tau = S^T J_v^T F.
+
+The digital controller is a zero-order hold, as in the MuJoCo loop: at each
+control step t_k the torques are computed from the state at t_k and held
+while the solver integrates the plant across [t_k, t_k + dt] at tight
+tolerance (`simulate_reference`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from vlctrl.bondgraph import (
+    BondGraph,
+    JacobianCache,
+    Modulus,
+    ModulusTable,
+    SolverSettings,
+    System,
+    compile_graph,
+    integrate,
+)
+from vlctrl.config import ArmParams, Scenario
+from vlctrl.errors import ConfigError
+from vlctrl.pi import DiscretePI
+from vlctrl.trajectories import check_reachable, make_trajectory
+
+__all__ = [
+    "DEFAULT_PAD_STIFFNESS",
+    "FORMULATIONS",
+    "ArmModuli",
+    "ReferenceResult",
+    "VirtualArmModuli",
+    "arm_graph",
+    "arm_system",
+    "check_modelled_controller",
+    "controller_graph",
+    "controller_system",
+    "controller_torques",
+    "simulate_reference",
+    "tip_from_angles",
+]
+
+FloatArray = NDArray[np.float64]
+
+FORMULATIONS = ("exact", "pads")
+DEFAULT_PAD_STIFFNESS = 1e5  # [N/m]
+DEFAULT_RTOL = 1e-12
+DEFAULT_ATOL = 1e-14
+
+
+def _theta_names(links: int) -> tuple[str, ...]:
+    return tuple(f"theta{i + 1}" for i in range(links))
+
+
+def _joint_positions(lengths: FloatArray, theta: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Link vectors [m] ``(N, 2)`` and joint positions [m] ``(N+1, 2)`` (row N the tip)."""
+    phi = np.cumsum(theta)
+    steps = np.stack([lengths * np.cos(phi), lengths * np.sin(phi)], axis=-1)
+    positions = np.zeros((lengths.shape[0] + 1, 2))
+    np.cumsum(steps, axis=0, out=positions[1:])
+    return steps, positions
+
+
+def tip_from_angles(lengths: ArrayLike, theta: ArrayLike) -> FloatArray:
+    """Tip position [m] of the arm at joint angles ``theta`` [rad] (this module's own geometry)."""
+    _, positions = _joint_positions(np.asarray(lengths, float), np.asarray(theta, float))
+    return positions[-1].copy()
+
+
+class ArmModuli(ModulusTable):
+    r"""The plant's MTF moduli (Table II for N links): CG and tip velocities per joint rate [m/rad].
+
+    Points are the N link CGs and the tip; point P on link k responds to
+    joints i <= k with mu_x = -(y_P - y_i), mu_y = x_P - x_i. The rates
+    follow by replacing each link vector L_j (cos, sin)(phi_j) with its rate
+    Omega_j L_j (-sin, cos)(phi_j), Omega_j = theta_1' + ... + theta_j'. Both
+    are generated as straight-line code for the given N: they run in every
+    right-hand side, where numpy's per-call overhead would dominate.
+
+    Args:
+        lengths: Link lengths [m].
+    """
+
+    def __init__(self, lengths: ArrayLike) -> None:
+        self.lengths = tuple(float(v) for v in np.asarray(lengths, dtype=float))
+        n = len(self.lengths)
+        self.states = _theta_names(n)
+        # points: CG of link k (fraction 0.5 along it) for k < n, then the tip (end of link n-1)
+        self._points = (*((k, 0.5) for k in range(n)), (n - 1, 1.0))
+        # ordered point by point, x then y, joint by joint: the order arm_graph makes its MTFs
+        entries: list[tuple[int, str, int]] = []
+        for point, (link, _) in enumerate(self._points):
+            for axis in ("x", "y"):
+                for joint in range(link + 1):
+                    entries.append((point, axis, joint))
+        self.entries = tuple(entries)
+        self.size = len(entries)
+        self._index = {key: i for i, key in enumerate(entries)}
+        self.source = self._generate()
+        namespace: dict[str, object] = {"_cos": math.cos, "_sin": math.sin}
+        exec(compile(self.source, f"<arm moduli N={n}>", "exec"), namespace)
+        self._values: Callable[..., list[float]] = namespace["_values"]  # type: ignore[assignment]
+        self._rates: Callable[..., list[float]] = namespace["_rates"]  # type: ignore[assignment]
+
+    def index(self, point: int, joint: int, axis: str) -> int:
+        """Table index of the modulus of ``point`` (0..N-1 CGs, N tip) from ``joint``, axis x/y."""
+        return self._index[(point, axis, joint)]
+
+    def _generate(self) -> str:
+        n = len(self.lengths)
+        head = ["    a0 = x[0]"] + [f"    a{j} = a{j - 1} + x[{j}]" for j in range(1, n)]
+        head += [f"    c{j} = {self.lengths[j]!r}*_cos(a{j})" for j in range(n)]
+        head += [f"    s{j} = {self.lengths[j]!r}*_sin(a{j})" for j in range(n)]
+
+        def body(vx: str, vy: str) -> list[str]:
+            # (x, y) of P minus joint i, as sums of (fractions of) link vectors j = i .. link
+            out = []
+            for point, axis, joint in self.entries:
+                link, fraction = self._points[point]
+                last = "" if fraction == 1.0 else f"{fraction!r}*"
+                if axis == "x":  # mu_x = -(y_P - y_i)
+                    terms = [f"{vy}{j}" for j in range(joint, link)] + [f"{last}{vy}{link}"]
+                    out.append(f"-({' + '.join(terms)})")
+                else:  # mu_y = x_P - x_i
+                    terms = [f"{vx}{j}" for j in range(joint, link)] + [f"{last}{vx}{link}"]
+                    out.append(" + ".join(terms))
+            return out
+
+        values = ["def _values(x):", *head, f"    return [{', '.join(body('c', 's'))}]"]
+        rates = ["def _rates(x, xd):", *head]
+        rates += ["    w0 = xd[0]"] + [f"    w{j} = w{j - 1} + xd[{j}]" for j in range(1, n)]
+        rates += [f"    dc{j} = -w{j}*s{j}" for j in range(n)]
+        rates += [f"    ds{j} = w{j}*c{j}" for j in range(n)]
+        rates.append(f"    return [{', '.join(body('dc', 'ds'))}]")
+        return "\n".join(values) + "\n\n" + "\n".join(rates) + "\n"
+
+    def values(self, x: Sequence[float]) -> list[float]:
+        return self._values(x)
+
+    def rates(self, x: Sequence[float], xdot: Sequence[float]) -> list[float]:
+        return self._rates(x, xdot)
+
+
+@dataclass(frozen=True)
+class _PadSettings:
+    stiffness: float
+    damping: float | None
+
+
+def arm_graph(
+    arm: ArmParams,
+    formulation: str = "exact",
+    *,
+    pad_stiffness: float = DEFAULT_PAD_STIFFNESS,
+    pad_damping: float | None = None,
+) -> BondGraph:
+    """The bond graph of the planar N-link arm (Fig. 2 generalised).
+
+    Args:
+        arm: Physical parameters (the same object the MJCF is rendered from).
+        formulation: ``"exact"`` (no pads) or ``"pads"``.
+        pad_stiffness: Translational pad stiffness K [N/m] (pads only).
+            Rotational pads get K J/m [N*m/rad], the same natural frequency.
+        pad_damping: Translational pad damping [N*s/m]; None for critical
+            damping of each link mass, 2 sqrt(K m). Rotational pads get it
+            scaled by J/m likewise.
+
+    Element names: joints ``tau{i}``, ``joint{i}``, ``armature{i}``,
+    ``damping{i}`` and integrator ``theta{i}``; link k's ``cg{k}_x``/``cg{k}_y``
+    (summing 0-junctions), ``v_cg{k}_x``/``v_cg{k}_y`` (velocity 1-junctions),
+    ``m{k}_x``/``m{k}_y`` (mass), ``gravity{k}``, ``rot{k}``, ``w{k}``, ``J{k}``,
+    MTFs ``mu_cg{k}_x_{i}``; the tip's ``tip_x``, ``v_tip_x``, ``load_x`` and
+    integrators ``x_tip``, ``y_tip``; pads ``pad_*``. Indices are 1-based.
+    """
+    if formulation not in FORMULATIONS:
+        raise ConfigError(
+            f"formulation must be one of {', '.join(FORMULATIONS)}, got {formulation!r}"
+        )
+    pads = None
+    if formulation == "pads":
+        if not (math.isfinite(pad_stiffness) and pad_stiffness > 0):
+            raise ConfigError(f"pad stiffness must be positive, got {pad_stiffness!r}")
+        if pad_damping is not None and not (math.isfinite(pad_damping) and pad_damping >= 0):
+            raise ConfigError(f"pad damping must be non-negative, got {pad_damping!r}")
+        pads = _PadSettings(pad_stiffness, pad_damping)
+    n = arm.links
+    table = ArmModuli(arm.lengths)
+    g = BondGraph(f"planar{n}-{formulation}")
+    for i in range(1, n + 1):
+        g.se(f"tau{i}", input=f"tau{i}")
+        g.one(f"joint{i}")
+        g.inertia(f"armature{i}", arm.joint_inertia)
+        g.resistance(f"damping{i}", arm.joint_damping)
+        g.connect(f"tau{i}", f"joint{i}")
+        g.connect(f"joint{i}", f"armature{i}")
+        g.connect(f"joint{i}", f"damping{i}")
+        g.integrate_flow(f"theta{i}", f"joint{i}")
+    rod = arm.rod_inertias
+    for k in range(1, n + 1):
+        mass = arm.masses[k - 1]
+        for axis in ("x", "y"):
+            point = f"cg{k}_{axis}"
+            g.zero(point)
+            for i in range(1, k + 1):
+                mtf = g.mtf(f"mu_{point}_{i}", Modulus(table, table.index(k - 1, i - 1, axis)))
+                g.connect(f"joint{i}", mtf)
+                g.connect(mtf, point)
+            _inertia_point(g, point, f"v_{point}", f"m{k}_{axis}", mass, pads, mass)
+            if axis == "y" and arm.plane == "vertical":
+                g.se(f"gravity{k}", -mass * arm.gravity)
+                g.connect(f"gravity{k}", f"v_{point}")
+        g.zero(f"rot{k}")
+        for i in range(1, k + 1):
+            g.connect(f"joint{i}", f"rot{k}")
+        _inertia_point(g, f"rot{k}", f"w{k}", f"J{k}", rod[k - 1], pads, mass)
+    for axis in ("x", "y"):
+        point = f"tip_{axis}"
+        g.zero(point)
+        for i in range(1, n + 1):
+            mtf = g.mtf(f"mu_{point}_{i}", Modulus(table, table.index(n, i - 1, axis)))
+            g.connect(f"joint{i}", mtf)
+            g.connect(mtf, point)
+        g.one(f"v_{point}")
+        g.se(f"load_{axis}", 0.0)  # the free tip: no external force
+        g.connect(point, f"v_{point}")
+        g.connect(f"load_{axis}", f"v_{point}")
+        g.integrate_flow(f"{axis}_tip", f"v_{point}")
+    return g
+
+
+def _inertia_point(
+    g: BondGraph,
+    summing: str,
+    velocity: str,
+    inertia: str,
+    value: float,
+    pads: _PadSettings | None,
+    link_mass: float,
+) -> None:
+    """An I on its own velocity 1-junction fed by ``summing``, through a soft pad if asked."""
+    g.one(velocity)
+    g.inertia(inertia, value)
+    g.connect(summing, velocity)
+    g.connect(velocity, inertia)
+    if pads is None:
+        return
+    # translational pads have stiffness K; rotational ones K*J/m, the same natural frequency
+    ratio = value / link_mass
+    stiffness = pads.stiffness * ratio
+    damping = (
+        2.0 * math.sqrt(pads.stiffness * link_mass) * ratio
+        if pads.damping is None
+        else pads.damping * ratio
+    )
+    pad = g.one(f"pad_{inertia}")
+    g.connect(summing, pad)
+    g.connect(pad, g.compliance(f"pad_C_{inertia}", 1.0 / stiffness))
+    g.connect(pad, g.resistance(f"pad_R_{inertia}", damping))
+
+
+def arm_system(
+    arm: ArmParams,
+    formulation: str = "exact",
+    *,
+    pad_stiffness: float = DEFAULT_PAD_STIFFNESS,
+    pad_damping: float | None = None,
+) -> System:
+    """The compiled arm: SCAP, equations (with the I-field for ``exact``), generated code."""
+    graph = arm_graph(arm, formulation, pad_stiffness=pad_stiffness, pad_damping=pad_damping)
+    return compile_graph(graph, ifield=formulation == "exact")
+
+
+# ---------------------------------------------------------------------------
+# The controller of Fig. 8
+
+
+class VirtualArmModuli(ModulusTable):
+    r"""The controller's MTF moduli: chain-rule rates of the virtual angles and eq. (18).
+
+    The virtual arm's first link runs from the base to joint ``split``, the
+    second from there to the tip; psi_a is each one's absolute angle, and
+    phi1 = psi1, phi2 = psi2 - psi1 (the paper's theta1 and theta2 + zeta1 for
+    three links). A joint i inside a virtual link's run turns it at rate
+    w . (p_end - p_i) / |w|^2 (w the link's vector); joints before the run turn
+    it at rate 1. Entries: the ``lever`` rates listed in `levers`, then
+    mu13, mu13 - mu15, mu14, mu14 - mu16 with
+
+        mu13 = -Lv1 sin(phi1) - Lv2 sin(phi1 + phi2)    mu15 = -Lv1 sin(phi1)
+        mu14 =  Lv1 cos(phi1) + Lv2 cos(phi1 + phi2)    mu16 =  Lv1 cos(phi1)
+
+    Args:
+        lengths: Real link lengths [m].
+        split: Real links in the first virtual link (1: the paper's real-virtual arm).
+    """
+
+    def __init__(self, lengths: ArrayLike, split: int = 1) -> None:
+        self.lengths = tuple(float(v) for v in np.asarray(lengths, dtype=float))
+        n = len(self.lengths)
+        if not 1 <= split <= n - 1:
+            raise ConfigError(f"split must be in 1..{n - 1} for {n} links, got {split}")
+        self.split = split
+        self.states = _theta_names(n)
+        # (virtual joint a, real joint i, kind): "lever" = rate inside a run,
+        # "one-minus" = 1 - first run's lever (joints inside run 1 seen by phi2)
+        levers: list[tuple[int, int, str]] = []
+        for i in range(1, split):
+            levers.append((0, i, "lever"))
+        for i in range(1, split):
+            levers.append((1, i, "one-minus"))
+        for i in range(split + 1, n):
+            levers.append((1, i, "lever"))
+        self.levers = tuple(levers)
+        self.size = len(levers) + 4
+
+    def values(self, x: Sequence[float]) -> list[float]:
+        n, split = len(self.lengths), self.split
+        px, py, phi = [0.0], [0.0], 0.0
+        for length, theta in zip(self.lengths, x, strict=True):
+            phi += theta
+            px.append(px[-1] + length * math.cos(phi))
+            py.append(py[-1] + length * math.sin(phi))
+
+        def run_rate(start: int, stop: int, i: int) -> float:
+            wx, wy = px[stop] - px[start], py[stop] - py[start]
+            return ((px[stop] - px[i]) * wx + (py[stop] - py[i]) * wy) / (wx * wx + wy * wy)
+
+        out: list[float] = []
+        for a, i, kind in self.levers:
+            if kind == "one-minus":
+                out.append(1.0 - run_rate(0, split, i))
+            else:
+                out.append(run_rate(0, split, i) if a == 0 else run_rate(split, n, i))
+        w1 = (px[split], py[split])
+        w2 = (px[n] - px[split], py[n] - py[split])
+        lv1, lv2 = math.hypot(*w1), math.hypot(*w2)
+        psi1, psi2 = math.atan2(w1[1], w1[0]), math.atan2(w2[1], w2[0])
+        phi1, phi2 = psi1, psi2 - psi1
+        mu13 = -lv1 * math.sin(phi1) - lv2 * math.sin(phi1 + phi2)  # eq. (18a)
+        mu14 = lv1 * math.cos(phi1) + lv2 * math.cos(phi1 + phi2)  # eq. (18b)
+        mu15 = -lv1 * math.sin(phi1)  # eq. (18c)
+        mu16 = lv1 * math.cos(phi1)  # eq. (18d)
+        out.extend((mu13, mu13 - mu15, mu14, mu14 - mu16))
+        return out
+
+
+def controller_graph(lengths: ArrayLike, split: int = 1) -> BondGraph:
+    """The virtual-link controller of Fig. 8 for an N-link arm, as a bond graph.
+
+    Inputs: ``qd{i}`` (measured joint rates [rad/s], flow sources ``rate{i}``),
+    ``Fx``, ``Fy`` (the PI output [N], effort sources at the virtual tip).
+    States: ``theta{i}`` (integrators on the joint junctions; set them to the
+    measured angles). The torque on joint i is minus the effort on ``rate{i}``'s
+    bond (`controller_torques`).
+    """
+    lengths_ = np.asarray(lengths, dtype=float)
+    n = lengths_.shape[0]
+    table = VirtualArmModuli(lengths_, split)
+    g = BondGraph(f"virtual-link-{n}")
+    for i in range(1, n + 1):
+        g.sf(f"rate{i}", input=f"qd{i}")
+        g.one(f"joint{i}")
+        g.connect(f"rate{i}", f"joint{i}")
+        g.integrate_flow(f"theta{i}", f"joint{i}")
+    for a in (1, 2):
+        g.zero(f"phi{a}")
+        g.one(f"vjoint{a}")
+    # joints that turn a virtual link rigidly enter its angle with modulus 1
+    g.connect("joint1", "phi1")
+    g.connect(f"joint{split + 1}", "phi2")
+    for k, (a, i, _kind) in enumerate(table.levers):
+        zeta = g.one(f"zeta{k + 1}")
+        mtf = g.mtf(f"mu_zeta{k + 1}", Modulus(table, k))
+        g.connect(f"joint{i + 1}", mtf)
+        g.connect(mtf, zeta)
+        g.connect(zeta, f"phi{a + 1}")
+    for a in (1, 2):
+        g.connect(f"phi{a}", f"vjoint{a}")
+    base = len(table.levers)
+    for axis, moduli in (("x", ("mu13", "mu13_mu15")), ("y", ("mu14", "mu14_mu16"))):
+        tip = g.zero(f"vtip_{axis}")
+        for a, name in enumerate(moduli, start=1):
+            index = base + (0 if axis == "x" else 2) + (a - 1)
+            g.mtf(name, Modulus(table, index))
+            g.connect(f"vjoint{a}", name)
+            g.connect(name, tip)
+        g.one(f"force_{axis}")
+        g.se(f"F{axis}", input=f"F{axis}")
+        g.connect(tip, f"force_{axis}")
+        g.connect(f"F{axis}", f"force_{axis}")
+    return g
+
+
+def controller_system(lengths: ArrayLike, split: int = 1) -> System:
+    """The compiled controller graph."""
+    return compile_graph(controller_graph(lengths, split))
+
+
+def controller_torques(system: System, q: ArrayLike, qd: ArrayLike, force: ArrayLike) -> FloatArray:
+    """Joint torques [N*m] of the controller graph at angles ``q``, rates ``qd``, tip force [N]."""
+    return _TorqueReader(system)(q, qd, force)
+
+
+class _TorqueReader:
+    """Evaluates the controller graph with the bond indices looked up once."""
+
+    def __init__(self, system: System) -> None:
+        self.system = system
+        names = system.input_names
+        self.n = sum(name.startswith("qd") for name in names)
+        self._rate_inputs = [names.index(f"qd{i + 1}") for i in range(self.n)]
+        self._force_inputs = [names.index("Fx"), names.index("Fy")]
+        self._bonds = [system.graph.bonds_of(f"rate{i + 1}")[0].index for i in range(self.n)]
+
+    def __call__(self, q: ArrayLike, qd: ArrayLike, force: ArrayLike) -> FloatArray:
+        u = np.empty(len(self.system.input_names))
+        u[self._rate_inputs] = np.asarray(qd, dtype=float)
+        u[self._force_inputs] = np.asarray(force, dtype=float)
+        values = self.system.bond_values(np.asarray(q, dtype=float), u)
+        return -values.effort[self._bonds]
+
+
+# ---------------------------------------------------------------------------
+# The reference run
+
+
+@dataclass(frozen=True)
+class ReferenceResult:
+    """A reference run, sampled at the control steps like `vlctrl.closed_loop.Recording`.
+
+    Row k holds the state at t[k] = k dt and the torque held over [t[k], t[k] + dt].
+
+    Attributes:
+        t: Times [s], ``(K,)``.
+        q: Joint angles [rad], ``(K, N)``.
+        qd: Joint rates [rad/s], ``(K, N)``.
+        tip: Tip position [m], ``(K, 2)`` (the integrated tip velocity, Xtip_act/Ytip_act).
+        tau: Joint torques [N*m], ``(K, N)``.
+        wall_time_s: Wall-clock time of the integration [s].
+        formulation: ``"exact"`` or ``"pads"``.
+        controller: True for the closed loop, False for free motion.
+        settings: The solver settings used.
+        nfev: Right-hand-side evaluations in total.
+        pad_stiffness: [N/m] (None for exact).
+        pad_damping: [N*s/m] as given (None: critical).
+    """
+
+    t: FloatArray
+    q: FloatArray
+    qd: FloatArray
+    tip: FloatArray
+    tau: FloatArray
+    wall_time_s: float
+    formulation: str
+    controller: bool
+    settings: SolverSettings
+    nfev: int
+    pad_stiffness: float | None = None
+    pad_damping: float | None = None
+
+
+def check_modelled_controller(scenario: Scenario) -> None:
+    """ConfigError unless ``scenario``'s controller is the one the reference models (Fig. 8)."""
+    if scenario.controller.name != "virtual-link":
+        raise ConfigError(
+            f"the bond-graph reference models the virtual-link controller (Fig. 8) only, not "
+            f"{scenario.controller.name!r}; validate the arm with --controller none (free motion)"
+        )
+
+
+def simulate_reference(
+    scenario: Scenario,
+    *,
+    formulation: str = "exact",
+    controller: bool = True,
+    rtol: float = DEFAULT_RTOL,
+    atol: float = DEFAULT_ATOL,
+    pad_stiffness: float = DEFAULT_PAD_STIFFNESS,
+    pad_damping: float | None = None,
+    method: str = "LSODA",
+) -> ReferenceResult:
+    """Run ``scenario`` on the bond-graph reference.
+
+    Args:
+        scenario: Arm, trajectory, controller gains and split, dt and duration
+            (the integrator and substeps settings are MuJoCo's and unused).
+        formulation: ``"exact"`` (I-field) or ``"pads"`` (soft pads).
+        controller: True: the virtual-link controller (Fig. 8) as a
+            zero-order hold at dt; False: free motion with zero torque.
+        rtol, atol: Solver tolerances (atol in each state's unit: kg m^2/s, rad, m).
+        pad_stiffness, pad_damping: See `arm_graph` (pads only).
+        method: ``LSODA`` (default: it switches to BDF where the stiff pads
+            need it, and was the fastest for both formulations here), ``Radau``
+            or ``BDF``.
+
+    Returns:
+        The states at the control steps t_k = k dt, k = 0 .. steps-1.
+
+    Raises:
+        ConfigError: a controller other than the virtual-link one is asked
+            for, or a bad formulation, tolerance or pad setting.
+        BondGraphError: the solver failed.
+    """
+    settings = SolverSettings(method=method, rtol=rtol, atol=atol)
+    arm = scenario.arm
+    n = arm.links
+    dt, steps = scenario.sim.dt, scenario.sim.steps
+    if controller:
+        check_modelled_controller(scenario)
+    plant = arm_system(arm, formulation, pad_stiffness=pad_stiffness, pad_damping=pad_damping)
+    names = plant.state_names
+    theta_idx = np.array([names.index(f"theta{i + 1}") for i in range(n)])
+    tip_idx = np.array([names.index("x_tip"), names.index("y_tip")])
+    joint_bonds = np.array([plant.graph.bonds_of(f"armature{i + 1}")[0].index for i in range(n)])
+    tip_bonds = np.array([plant.graph.bonds_of(f"load_{axis}")[0].index for axis in ("x", "y")])
+    torque_inputs = np.array([plant.input_names.index(f"tau{i + 1}") for i in range(n)])
+    initial = np.asarray(arm.initial_angles, dtype=float)
+    start_tip = tip_from_angles(arm.lengths, initial)
+    values = {f"theta{i + 1}": float(initial[i]) for i in range(n)}
+    values.update({"x_tip": float(start_tip[0]), "y_tip": float(start_tip[1])})
+    x = plant.state_from(values)
+    t_grid = np.arange(steps, dtype=float) * dt
+    tau = np.zeros((steps, n))
+    jacobian = JacobianCache(plant, settings.jacobian_every)
+    start = time.perf_counter()
+    nfev = 0
+    if not controller:
+        if steps > 1:
+            run = integrate(
+                plant, x, (0.0, float(t_grid[-1])), np.zeros(n), settings, t_eval=t_grid
+            )
+            states, nfev = run.x, run.nfev
+        else:
+            states = x[None, :]
+    else:
+        spec = scenario.controller
+        reference = make_trajectory(scenario.trajectory.name, scenario.trajectory.params, start_tip)
+        check_reachable(reference, arm.lengths, scenario.sim.duration, dt)
+        v_ref = np.asarray(reference.velocity(t_grid), dtype=float).reshape(steps, 2)
+        pi = DiscretePI.from_gains(spec.gains.kp, spec.gains.ki, dt)
+        torques = _TorqueReader(controller_system(arm.lengths, spec.resolved_split(n)))
+        states = np.empty((steps, len(names)))
+        rates = np.empty((steps, n))
+        integral = np.zeros(2)
+        u = np.zeros(len(plant.input_names))
+        for k in range(steps):
+            states[k] = x
+            flows = plant.flows(x)
+            rates[k] = flows[joint_bonds]
+            tip_velocity_error = v_ref[k] - flows[tip_bonds]
+            force = pi.output(tip_velocity_error, integral)
+            integral = integral + dt * tip_velocity_error
+            tau[k] = torques(x[theta_idx], rates[k], force)
+            u[torque_inputs] = tau[k]
+            t_k = float(t_grid[k])
+            step = integrate(plant, x, (t_k, t_k + dt), u, settings, jacobian=jacobian)
+            x, nfev = step.x[-1], nfev + step.nfev
+    if not controller:
+        rates = np.array([plant.flows(row)[joint_bonds] for row in states])
+    wall = time.perf_counter() - start
+    return ReferenceResult(
+        t=t_grid,
+        q=states[:, theta_idx],
+        qd=rates,
+        tip=states[:, tip_idx],
+        tau=tau,
+        wall_time_s=wall,
+        formulation=formulation,
+        controller=controller,
+        settings=settings,
+        nfev=nfev + jacobian.evaluations,
+        pad_stiffness=pad_stiffness if formulation == "pads" else None,
+        pad_damping=pad_damping if formulation == "pads" else None,
+    )

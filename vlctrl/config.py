@@ -93,11 +93,12 @@ class ArmParams:
 
 @dataclass(frozen=True)
 class Gains:
-    """PI gains on the tip-velocity error (Section IV, Fig. 8).
+    """A controller's two main gains: for the tip-PI controllers, the PI on tip-velocity error.
 
     Attributes:
-        kp: Proportional gain [N/(m/s)].
-        ki: Integral gain [N/m].
+        kp: First main gain: Kp [N s/m] of the PI on tip-velocity error (Section IV,
+            Fig. 8) for the tip-PI controllers; see `vlctrl.gains.GAIN_SPACES` for the others.
+        ki: Second main gain: Ki [N/m] for the tip-PI controllers.
         name: ``"paper"`` for Table III, ``"tuned"``, or ``"custom"``.
     """
 
@@ -365,18 +366,27 @@ def _arm_from(data: Mapping[str, Any], where: str) -> ArmParams:
     )
 
 
-def _gains_from(data: Any, controller: str, where: str) -> Gains:
-    if isinstance(data, str):
-        from vlctrl.gains import named_gains  # late import: gains.py depends on this module
+def default_gain_set(controller: str) -> str:
+    """``"paper"`` for the controllers built on the paper's tip PI, ``"tuned"`` for the others."""
+    from vlctrl.gains import paper_gains_apply  # late import: gains.py depends on this module
 
+    return "paper" if paper_gains_apply(controller) else "tuned"
+
+
+def _gains_from(data: Any, controller: str, where: str) -> Gains:
+    from vlctrl.gains import named_gains  # late import: gains.py depends on this module
+
+    if isinstance(data, str):
         return named_gains(data, controller)
     if not isinstance(data, Mapping):
         raise ConfigError(f"{where} gains must be a gain-set name or a table, got {data!r}")
     _check_keys(data, {"kp", "ki", "name"}, f"{where} gains")
-    kp = _non_negative(data.get("kp", paper.KP), f"{where} gains.kp")
-    ki = _non_negative(data.get("ki", paper.KI), f"{where} gains.ki")
-    is_paper = kp == paper.KP and ki == paper.KI
-    name = data.get("name", "paper" if is_paper else "custom")
+    # A gain left out keeps the controller's default set's value.
+    default = named_gains(default_gain_set(controller), controller)
+    kp = _non_negative(data.get("kp", default.kp), f"{where} gains.kp")
+    ki = _non_negative(data.get("ki", default.ki), f"{where} gains.ki")
+    same = kp == default.kp and ki == default.ki
+    name = data.get("name", default.name if same else "custom")
     if not isinstance(name, str):
         raise ConfigError(f"{where} gains.name must be a string, got {name!r}")
     return Gains(kp=kp, ki=ki, name=name)
@@ -410,7 +420,7 @@ def _controller_from(data: Mapping[str, Any], links: int, where: str) -> Control
         raise ConfigError(f"{where} options must be a table, got {options!r}")
     return ControllerSpec(
         name=name,
-        gains=_gains_from(data.get("gains", "paper"), name, where),
+        gains=_gains_from(data.get("gains", default_gain_set(name)), name, where),
         reduction=reduction,
         split=split,
         options=dict(options),

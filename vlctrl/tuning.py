@@ -4,13 +4,16 @@ The same rule for every controller, so that comparisons are fair:
 
 1. Run the controller on the tuning scenario (the paper's 3-link arm,
    horizontal plane, circle of Case I, 3 s, scored over [1, 3] s) for every
-   pair on a log grid of its two gains (for the PI controllers Kp and Ki;
-   Ki is gridded as Ki/Kp, the integral corner frequency in rad/s).
+   pair on the grid of its two main gains (`vlctrl.gains.GAIN_SPACES`: for
+   the PI controllers Kp and Ki, Ki gridded as Ki/Kp, the integral corner
+   frequency in rad/s; for resolved-rate the position and servo gains; for
+   operational-space the task stiffness and damping ratio; for mink the
+   servo's gain and stiffness).
 2. A candidate is feasible if the run completes (no divergence) and its peak
    joint torque over the whole run, start-up transient included, stays within
    the budget (``torque_limit_nm``, 1 N*m by default, about 50 times what ideal
-   tracking of the circle needs; in practice it caps the start-up spike, which
-   is Kp * |v_ref(0)| * lever).
+   tracking of the circle needs; in practice it caps the start-up spike,
+   which for the tip-PI controllers is Kp * |v_ref(0)| * lever).
 3. The score is the larger of the x and y RMS tip errors. Candidates are
    ranked by score, where scores within ``tie_tolerance`` (1 %) of each other
    count as equal and the lower peak torque ranks first (so that a
@@ -19,8 +22,10 @@ The same rule for every controller, so that comparisons are fair:
    ``gain_margin`` (2 by default, 6 dB), i.e. it is not on the edge of
    instability; otherwise the next one is tried.
 
-`vlctrl tune` runs this and prints the table; the result is stored in
-`vlctrl.gains` and tests/test_tuning.py re-runs it to hold the two together.
+Every run goes through `vlctrl.sweep.run_many`. `vlctrl tune` runs this and
+prints the table; the results are stored in `vlctrl.gains.TUNED_GAINS` and
+tests/test_tuning.py re-runs it for the virtual-link controller to hold the
+two together.
 """
 
 from __future__ import annotations
@@ -28,17 +33,26 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 from vlctrl.config import Gains, Scenario, scenario_from_mapping
+from vlctrl.gains import GainSpace, gain_space
 from vlctrl.metrics import Metrics
-from vlctrl.runner import run_scenario
+from vlctrl.sweep import SweepResult, run_many
 
-__all__ = ["Candidate", "TuningResult", "TuningRule", "tune"]
+__all__ = [
+    "Candidate",
+    "TuningResult",
+    "TuningRule",
+    "format_table",
+    "metrics_from_record",
+    "tune",
+]
 
 
 @dataclass(frozen=True)
 class TuningRule:
-    """The tuning scenario, grid and constraints.
+    """The tuning scenario and constraints (the grid is the controller's, `vlctrl.gains`).
 
     Attributes:
         trajectory: Tuning trajectory name.
@@ -47,8 +61,6 @@ class TuningRule:
         torque_limit_nm: Peak-torque budget per joint [N*m].
         gain_margin: Factor both gains must tolerate without divergence.
         tie_tolerance: Relative score difference treated as a tie.
-        kp_grid: Proportional gains tried [N*s/m].
-        ki_over_kp_grid: Integral corner frequencies tried [rad/s].
     """
 
     trajectory: str = "circle"
@@ -57,8 +69,6 @@ class TuningRule:
     torque_limit_nm: float = 1.0
     gain_margin: float = 2.0
     tie_tolerance: float = 0.01
-    kp_grid: tuple[float, ...] = (1.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0)
-    ki_over_kp_grid: tuple[float, ...] = (1.0, 3.0, 10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0)
 
     def scenario(self, controller: str) -> Scenario:
         """The tuning scenario for ``controller`` (gains to be filled in)."""
@@ -66,10 +76,51 @@ class TuningRule:
             {
                 "name": f"tune-{controller}",
                 "trajectory": {"name": self.trajectory},
-                "controller": {"name": controller},
+                "controller": {"name": controller, "gains": {"kp": 1.0, "ki": 1.0}},
                 "sim": {"duration": self.duration, "window": list(self.window)},
             }
         )
+
+
+def metrics_from_record(record: dict[str, Any] | None, error: str | None = None) -> Metrics:
+    """A `Metrics` rebuilt from a `vlctrl.results.run_record` (None values as NaN).
+
+    A run that raised (``record`` None) becomes status ``"error"`` with the message as reason.
+    """
+    nan = float("nan")
+    if record is None:
+        return Metrics(
+            max_abs_error_mm={"x": nan, "y": nan},
+            rms_error_mm={"x": nan, "y": nan},
+            peak_torque_nm=[nan],
+            rms_torque_nm=[nan],
+            window_s=(nan, nan),
+            samples_in_window=0,
+            diverged=False,
+            status="error",
+            reason=error or "",
+            wall_time_s=0.0,
+        )
+
+    def axes(key: str) -> dict[str, float]:
+        return {k: nan if v is None else float(v) for k, v in record[key].items()}
+
+    def joints(key: str) -> list[float]:
+        return [nan if v is None else float(v) for v in record[key]]
+
+    start, end = record["window_s"]
+    return Metrics(
+        max_abs_error_mm=axes("max_abs_error_mm"),
+        rms_error_mm=axes("rms_error_mm"),
+        peak_torque_nm=joints("peak_torque_nm"),
+        rms_torque_nm=joints("rms_torque_nm"),
+        window_s=(float(start), float(end)),
+        samples_in_window=int(record["samples_in_window"]),
+        diverged=bool(record["diverged"]),
+        status=str(record["status"]),
+        reason=str(record["reason"]),
+        wall_time_s=float(record["wall_time_s"]),
+    )
 
 
 @dataclass(frozen=True)
@@ -79,18 +130,29 @@ class Candidate:
     gains: Gains
     metrics: Metrics
 
+    @classmethod
+    def from_sweep(cls, gains: Gains, result: SweepResult) -> Candidate:
+        """The candidate ``result`` (from `run_many`) scored."""
+        return cls(gains, metrics_from_record(result.record, result.error))
+
+    @property
+    def completed(self) -> bool:
+        """Whether the run ran to its end."""
+        return self.metrics.status == "completed"
+
     @property
     def score_mm(self) -> float:
-        """max(RMS x, RMS y) [mm]; infinite if the run diverged."""
-        if self.metrics.diverged:
+        """max(RMS x, RMS y) [mm]; infinite if the run did not complete."""
+        if not self.completed:
             return math.inf
         values = list(self.metrics.rms_error_mm.values())
         return max(values) if all(math.isfinite(v) for v in values) else math.inf
 
     @property
     def peak_torque_nm(self) -> float:
-        """Largest peak joint torque [N*m]."""
-        return max(self.metrics.peak_torque_nm)
+        """Largest peak joint torque [N*m] (infinite if unknown)."""
+        peaks = [v for v in self.metrics.peak_torque_nm if math.isfinite(v)]
+        return max(peaks) if peaks else math.inf
 
 
 @dataclass(frozen=True)
@@ -102,6 +164,7 @@ class TuningResult:
     candidates: tuple[Candidate, ...]
     best: Candidate | None
     margin_checked: tuple[Candidate, ...] = field(default=())
+    space: GainSpace | None = None
 
     def feasible(self, candidate: Candidate) -> bool:
         """Whether ``candidate`` meets the rule's constraints."""
@@ -116,30 +179,50 @@ def tune(
     *,
     progress: Callable[[int, int], None] | None = None,
     base: Scenario | None = None,
+    space: GainSpace | None = None,
+    executor: str = "local",
+    workers: int | None = None,
 ) -> TuningResult:
-    """Sweep ``rule``'s grid for ``controller`` and pick its tuned gains."""
+    """Sweep ``controller``'s gain grid under ``rule`` and pick its tuned gains.
+
+    Args:
+        controller: Registered controller name.
+        rule: The constraints (default `TuningRule()`).
+        progress: Called with (done, total) as grid runs finish.
+        base: Tuning scenario to use instead of ``rule.scenario(controller)``.
+        space: Gain grid to use instead of the controller's (`vlctrl.gains.gain_space`).
+        executor: `vlctrl.sweep.run_many` executor.
+        workers: `vlctrl.sweep.run_many` workers.
+    """
     rule = rule or TuningRule()
+    space = space or gain_space(controller)
     scenario = base or rule.scenario(controller)
-    grid = [(kp, kp * ratio) for kp in rule.kp_grid for ratio in rule.ki_over_kp_grid]
-    candidates: list[Candidate] = []
-    for i, (kp, ki) in enumerate(grid):
-        gains = Gains(kp=kp, ki=ki, name="tuned")
-        candidates.append(Candidate(gains, run_scenario(scenario.with_gains(gains)).metrics))
-        if progress:
-            progress(i + 1, len(grid))
-    result = TuningResult(controller, rule, tuple(candidates), None)
+    grid = [Gains(kp=a, ki=b, name="tuned") for a, b in space.grid()]
+    results = run_many(
+        [scenario.with_gains(g) for g in grid],
+        executor=executor,
+        workers=workers,
+        progress=progress,
+    )
+    candidates = tuple(Candidate.from_sweep(g, r) for g, r in zip(grid, results, strict=True))
+    result = TuningResult(controller, rule, candidates, None, space=space)
     ranked = _rank([c for c in candidates if result.feasible(c)], rule.tie_tolerance)
     checked: list[Candidate] = []
-    for candidate in ranked:
-        stressed = replace(
-            candidate.gains,
-            kp=candidate.gains.kp * rule.gain_margin,
-            ki=candidate.gains.ki * rule.gain_margin,
+    batch = max(1, workers or 2)
+    for start in range(0, len(ranked), batch):
+        group = ranked[start : start + batch]
+        stressed = [
+            replace(c.gains, kp=c.gains.kp * rule.gain_margin, ki=c.gains.ki * rule.gain_margin)
+            for c in group
+        ]
+        trials = run_many(
+            [scenario.with_gains(g) for g in stressed], executor=executor, workers=workers
         )
-        trial = Candidate(stressed, run_scenario(scenario.with_gains(stressed)).metrics)
-        checked.append(trial)
-        if not trial.metrics.diverged:
-            return replace(result, best=candidate, margin_checked=tuple(checked))
+        for candidate, gains, trial in zip(group, stressed, trials, strict=True):
+            tried = Candidate.from_sweep(gains, trial)
+            checked.append(tried)
+            if tried.completed:
+                return replace(result, best=candidate, margin_checked=tuple(checked))
     return replace(result, margin_checked=tuple(checked))
 
 
@@ -158,20 +241,25 @@ def _rank(candidates: list[Candidate], tolerance: float) -> list[Candidate]:
 
 def format_table(result: TuningResult, *, top: int | None = None) -> str:
     """The sweep as a Markdown table, best first."""
+    space = result.space or gain_space(result.controller)
     rows: Sequence[Candidate] = sorted(result.candidates, key=lambda c: (c.score_mm, c.gains.kp))
     if top is not None:
         rows = rows[:top]
     lines = [
-        "| Kp [N s/m] | Ki [N/m] | RMS x [mm] | RMS y [mm] | peak torque [N m] | feasible |",
+        f"| {space.first} [{space.first_unit}] | {space.second} [{space.second_unit}] | "
+        "RMS x [mm] | RMS y [mm] | peak torque [N m] | feasible |",
         "|---:|---:|---:|---:|---:|:---|",
     ]
     for c in rows:
         rms = c.metrics.rms_error_mm
-        status = (
-            "yes"
-            if result.feasible(c)
-            else ("diverged" if c.metrics.diverged else "over torque budget")
-        )
+        if result.feasible(c):
+            status = "yes"
+        elif c.metrics.diverged:
+            status = "diverged"
+        elif not c.completed:
+            status = f"failed: {c.metrics.reason}" if c.metrics.reason else "failed"
+        else:
+            status = "over torque budget"
         mark = " (chosen)" if result.best is not None and c.gains == result.best.gains else ""
         lines.append(
             f"| {c.gains.kp:g} | {c.gains.ki:g} | {rms['x']:.3g} | {rms['y']:.3g} | "

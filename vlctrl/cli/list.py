@@ -6,7 +6,7 @@ import argparse
 from typing import Any
 
 from vlctrl.controllers import CONTROLLERS, controller_names
-from vlctrl.gains import TUNED_GAINS
+from vlctrl.gains import TUNED_GAINS, describe_gains
 from vlctrl.trajectories import TRAJECTORIES
 
 __all__ = ["register"]
@@ -27,10 +27,7 @@ def handle(args: argparse.Namespace) -> int:
     for name in TRAJECTORIES.names():
         print(f"  {name:24s} {TRAJECTORIES.summary(name)}")
     print("gain sets:")
-    print(f"  {'paper':24s} Table III: kp = 0.5 N s/m, ki = 0.01 N/m")
+    print(f"  {'paper':24s} Table III: Kp = 0.5 N s/m, Ki = 0.01 N/m (tip-PI controllers only)")
     for name, gains in TUNED_GAINS.items():
-        print(
-            f"  {'tuned (' + name + ')':24s} kp = {gains.kp:g} N s/m, ki = {gains.ki:g} N/m "
-            "(vlctrl tune)"
-        )
+        print(f"  {'tuned (' + name + ')':24s} {describe_gains(name, gains)} (vlctrl tune)")
     return 0

@@ -8,6 +8,7 @@ from typing import Any
 
 from vlctrl.controllers import controller_names
 from vlctrl.errors import ConfigError
+from vlctrl.gains import describe_gains
 from vlctrl.tuning import TuningRule, format_table, tune
 
 __all__ = ["register"]
@@ -60,8 +61,8 @@ def handle(args: argparse.Namespace) -> int:
         return 1
     g = result.best.gains
     print(
-        f"tuned gains for {args.controller}: kp = {g.kp:g} N s/m, ki = {g.ki:g} N/m "
-        f"(RMS score {result.best.score_mm:.3g} mm, "
+        f"tuned gains for {args.controller}: {describe_gains(args.controller, g)} "
+        f"(kp = {g.kp:g}, ki = {g.ki:g}; RMS score {result.best.score_mm:.3g} mm, "
         f"peak torque {result.best.peak_torque_nm:.3g} N*m)"
     )
     return 0

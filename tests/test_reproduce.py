@@ -1,0 +1,157 @@
+"""vlctrl reproduce end to end on a short run, and the analysis behind its report."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from vlctrl import paper
+from vlctrl.analysis import analyse_loop, drift, linearise_arm, predicted_error, reference_for
+from vlctrl.cli import main
+from vlctrl.config import scenario_from_mapping
+from vlctrl.model import build_model, reset_to_initial
+from vlctrl.reproduce import CASES, GAIN_SETS, PLANES
+
+# Long enough for two samples of the circle's period (0.63 s) in the window, short otherwise.
+SHORT = ["--duration", "1.3", "--window", "0.3"]
+
+
+@pytest.fixture(scope="module")
+def reproduction(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("reproduce") / "r"
+    code = main(["reproduce", *SHORT, "--out", str(out)])
+    assert code == 0
+    return out
+
+
+def test_reproduction_json_has_every_case_plane_and_gain_set(reproduction: Path) -> None:
+    records = json.loads((reproduction / "reproduction.json").read_text())
+    keys = {(r["case"], r["plane"], r["gain_set"]) for r in records}
+    assert keys == {(c.name, p, g) for c in CASES for p in PLANES for g in GAIN_SETS}
+    assert len(records) == 12
+    for r in records:
+        assert r["status"] == "completed"
+        assert set(r["max_abs_error_mm"]) == set(r["rms_error_mm"]) == {"x", "y"}
+        assert r["paper_stated_error_mm"] == paper.STATED_ERRORS_MM[r["case"]]
+        assert all(isinstance(v, float) for v in r["max_abs_error_mm"].values())
+        assert r["gains"]["kp"] == (paper.KP if r["gain_set"] == "paper" else 300.0)
+    # the tuned gains are orders of magnitude better than Table III's, measured
+    by_key = {(r["case"], r["plane"], r["gain_set"]): r for r in records}
+    for case in CASES:
+        paper_run = by_key[(case.name, "horizontal", "paper")]["max_abs_error_mm"]
+        tuned_run = by_key[(case.name, "horizontal", "tuned")]["max_abs_error_mm"]
+        assert max(tuned_run.values()) < 0.01 * max(paper_run.values())
+
+
+def test_report_has_every_section_and_only_measured_numbers(reproduction: Path) -> None:
+    report = (reproduction / "report.md").read_text()
+    for heading in (
+        "## 1. The paper's stated errors",
+        "## 2. Figures",
+        "## 3. The bandwidth",
+        "## 4. Which gains reach",
+        "## 5. The error floor",
+        "## 6. Drift of the redundant joint",
+        "## 7. Gravity in the vertical plane",
+        "## 8. The paper's errata",
+        "## 9. Consistency checks",
+    ):
+        assert heading in report
+    assert not re.search(r"\bnan\b", report.lower())
+    records = json.loads((reproduction / "reproduction.json").read_text())
+    circle = next(r for r in records if r["case"] == "circle" and r["gain_set"] == "paper")
+    assert f"{circle['max_abs_error_mm']['x']:.3g}" in report  # the table is the JSON's numbers
+    found = re.search(r"largest relative difference of 48 metrics: ([^.]+)\.", report)
+    assert found is not None and (found.group(1) == "0" or float(found.group(1)) < 1e-9)
+    for figure in re.findall(r"\]\((figures/[^)]+)\)", report):
+        assert (reproduction / figure).is_file(), figure
+    assert len(re.findall(r"\]\((figures/[^)]+\.png)\)", report)) >= 6
+
+
+def test_analysis_json_holds_the_floor_and_the_drift(reproduction: Path) -> None:
+    data = json.loads((reproduction / "analysis.json").read_text())
+    recorded = data["recorded"]
+    # the floor: halving dt halves the mean offset on the axis the reference starts along
+    full = recorded["horizontal-eight-tuned"]["mean_error_mm"]["x"]
+    half = recorded["half-dt-eight"]["mean_error_mm"]["x"]
+    assert 1.8 < full / half < 2.2
+    assert full == pytest.approx(-1e-4 / 2 * 0.1 * 1e3, rel=0.1)
+    for key in ("horizontal-circle-tuned", "drift-jacobian-transpose-tuned-horizontal"):
+        assert recorded[key]["drift"]["samples"] >= 2
+    sweep = json.loads((reproduction / "sweep.json").read_text())
+    assert len(sweep) == 3 * 7 * 7
+    assert any(r["status"] == "diverged" for r in sweep)
+
+
+def test_reproduce_refuses_an_earlier_output_and_bad_flags(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (tmp_path / "old").mkdir()
+    (tmp_path / "old" / "report.md").write_text("mine")
+    assert main(["reproduce", "--out", str(tmp_path / "old")]) == 2
+    err = capsys.readouterr().err
+    assert "already holds files" in err and len(err.strip().splitlines()) == 1
+    assert (tmp_path / "old" / "report.md").read_text() == "mine"
+    assert main(["reproduce", "--duration", "-1", "--out", str(tmp_path / "n")]) == 2
+    assert "--duration must be positive" in capsys.readouterr().err
+    assert main(["reproduce", "--window", "9", "--out", str(tmp_path / "w")]) == 2
+    assert "window start 9.0 s is not before its end" in capsys.readouterr().err
+    assert not (tmp_path / "n").exists() and not (tmp_path / "w").exists()
+
+
+def test_linearised_arm_agrees_with_mujocos_mass_matrix() -> None:
+    scenario = scenario_from_mapping({})
+    arm = linearise_arm(scenario)
+    model = build_model(scenario.arm, scenario.sim)
+    data = mujoco.MjData(model)
+    reset_to_initial(model, data)
+    full = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, data, full)
+    np.testing.assert_allclose(arm.b_continuous, np.linalg.inv(full), rtol=1e-6)
+    damping = scenario.arm.joint_damping
+    np.testing.assert_allclose(arm.a_continuous, -damping * np.linalg.inv(full), rtol=1e-5)
+    # one RK4 step: q'[k+1] = q'[k] + dt q'' to first order
+    np.testing.assert_allclose(arm.b_discrete, scenario.sim.dt * np.linalg.inv(full), rtol=1e-3)
+    assert arm.position_coupling < 1e-9
+
+
+def test_table_iii_crossover_is_kp_times_the_mobility() -> None:
+    loop = analyse_loop(scenario_from_mapping({}))
+    strong = loop.mobility_eigenvalues[0]
+    crossover = loop.modal_margins[0]["crossover_rad_s"]
+    # Kp * lambda is the crossover of lambda Kp / s; the joint damping pole (1 rad/s) bends it
+    assert crossover == pytest.approx(paper.KP * strong, rel=0.05)
+    assert loop.bandwidth_rad_s["x_continuous"] < paper.CIRCLE_OMEGA
+    assert loop.bandwidth_rad_s["x_continuous"] == pytest.approx(
+        loop.bandwidth_rad_s["x_discrete"], rel=0.01
+    )
+    assert all(p.real < 0 for p in loop.poles_continuous)
+
+
+def test_linear_prediction_matches_the_simulated_tuned_circle() -> None:
+    from vlctrl.runner import run_scenario
+
+    scenario = scenario_from_mapping(
+        {"controller": {"gains": "tuned"}, "sim": {"duration": 1.0, "window": [0.5]}}
+    )
+    loop = analyse_loop(scenario)
+    predicted = predicted_error(loop.discrete, reference_for(scenario), (0.5, 1.0))
+    simulated = run_scenario(scenario).metrics
+    # x carries no start-up offset (v_ref,x(0) = 0); the linear loop holds q0, the arm moves
+    # along the circle: agreement within a factor of 2
+    ratio = simulated.rms_error_mm["x"] / predicted["rms_error_mm"]["x"]
+    assert 0.5 < ratio < 2.0
+
+
+def test_drift_samples_the_same_phase() -> None:
+    t = np.arange(0, 3.0, 1e-3)
+    q = np.stack([np.sin(10 * t), 0.01 * t, np.zeros_like(t)], axis=-1)
+    found = drift(t, q, np.full(3, 0.044), 2 * math.pi / 10, 0.5)
+    np.testing.assert_allclose(found.rate_rad_s, [0.0, 0.01, 0.0], atol=2e-3)
+    assert found.times[0] >= 0.5

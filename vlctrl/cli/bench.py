@@ -1,0 +1,140 @@
+"""``vlctrl bench``: the controllers x trajectories x arms x gain sets matrix, in DIR/results.md."""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from pathlib import Path
+from typing import Any
+
+from vlctrl.bench import full_matrix, load_matrix, plan, quick_matrix, run_bench
+from vlctrl.errors import ConfigError
+from vlctrl.outputs import prepare_output_dir
+from vlctrl.sweep import EXECUTORS
+
+__all__ = ["register"]
+
+PRODUCTS = ("results.json", "results.md", "matrix.toml")
+
+
+def register(subparsers: Any) -> None:
+    """Add ``bench`` to the CLI."""
+    parser = subparsers.add_parser(
+        "bench",
+        help="run the benchmark matrix and write DIR/results.md",
+        description="Run every controller on every trajectory (circle, eight, knot), arm "
+        "(3-paper, 5/8-equal, 5/8-tapered) and gain set (paper, tuned) and write "
+        "DIR/results.json (one record per run), DIR/results.md (the tables) and "
+        "DIR/matrix.toml (the matrix, rerunnable with --config).",
+    )
+    parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="the reduced matrix: 2 s runs, the 3-link arm plus 5-tapered on the circle",
+    )
+    parser.add_argument(
+        "--config",
+        type=Path,
+        metavar="BENCH.toml",
+        help="a bench config choosing a sub-matrix (keys: controllers, trajectories, arms, "
+        "gain_sets, plane, duration, window, dt, n_link_trajectories, n_link_gain_sets, "
+        "[gains.NAME] kp/ki); it overrides the full (or --quick) matrix",
+    )
+    parser.add_argument("--duration", type=float, metavar="S", help="run length in s")
+    parser.add_argument(
+        "--window", type=float, nargs="+", metavar="S", help="metric window START [END] in s"
+    )
+    parser.add_argument(
+        "--executor", choices=EXECUTORS, default="local", help="how runs are executed"
+    )
+    parser.add_argument(
+        "--workers", type=int, metavar="N", help="parallel workers (default: every core)"
+    )
+    parser.add_argument(
+        "--force", action="store_true", help="overwrite the outputs of an earlier bench in DIR"
+    )
+    parser.set_defaults(handler=handle)
+
+
+class _Progress:
+    """A one-line progress bar on stderr."""
+
+    def __init__(self, width: int = 30) -> None:
+        self.width = width
+        self.shown = False
+
+    def __call__(self, done: int, total: int, controller: str) -> None:
+        filled = round(self.width * done / total) if total else self.width
+        bar = "#" * filled + "." * (self.width - filled)
+        print(
+            f"\rbench [{bar}] {done}/{total} runs ({controller})".ljust(80),
+            end="",
+            file=sys.stderr,
+            flush=True,
+        )
+        self.shown = True
+
+    def close(self) -> None:
+        if self.shown:
+            print(file=sys.stderr)
+
+
+def _command(args: argparse.Namespace) -> str:
+    """The command line that ran, for the results' header."""
+    words = ["vlctrl", "bench", "--out", str(args.out)]
+    if args.quick:
+        words.append("--quick")
+    if args.config is not None:
+        words += ["--config", str(args.config)]
+    if args.duration is not None:
+        words += ["--duration", f"{args.duration:g}"]
+    if args.window is not None:
+        words += ["--window", *(f"{w:g}" for w in args.window)]
+    if args.executor != "local":
+        words += ["--executor", args.executor]
+    if args.workers is not None:
+        words += ["--workers", str(args.workers)]
+    return " ".join(shlex.quote(w) for w in words)
+
+
+def handle(args: argparse.Namespace) -> int:
+    """Validate the matrix, then run it."""
+    base = quick_matrix() if args.quick else full_matrix()
+    matrix = load_matrix(args.config, base) if args.config is not None else base
+    overrides: dict[str, Any] = {}
+    if args.duration is not None:
+        overrides["duration"] = args.duration
+    if args.window is not None:
+        overrides["window"] = args.window
+    if overrides:
+        from vlctrl.bench import matrix_from_mapping
+
+        matrix = matrix_from_mapping(overrides, matrix, source="command line")
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError(f"--workers must be at least 1, got {args.workers}")
+    bench_plan = plan(matrix)
+    out = prepare_output_dir(args.out, force=args.force, products=PRODUCTS)
+    progress = _Progress()
+    command = _command(args)
+    try:
+        state = run_bench(
+            bench_plan,
+            out,
+            executor=args.executor,
+            workers=args.workers,
+            progress=progress,
+            command=command,
+        )
+    finally:
+        progress.close()
+    diverged = sum(1 for r in state.records if r.get("status") != "completed")
+    skipped = sum(1 for c in bench_plan.cells if c.scenario is None)
+    print(
+        f"bench: {len(state.records)} runs in {state.wall_time_s:.0f} s"
+        + (f", {diverged} diverged or failed" if diverged else "")
+        + (f", {skipped} cells not applicable or not run" if skipped else "")
+    )
+    print(f"  wrote {out}/: {', '.join(PRODUCTS)}")
+    return 0

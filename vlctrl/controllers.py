@@ -54,7 +54,14 @@ ControllerFactory = Callable[[ControllerContext], Controller]
 CONTROLLERS: Registry[ControllerFactory] = Registry("controller")
 
 # Modules that register further controllers when imported.
-_PLUGIN_MODULES: tuple[str, ...] = ()
+_PLUGIN_MODULES: tuple[str, ...] = (
+    "vlctrl.baselines.jacobian_transpose",
+    "vlctrl.baselines.virtual_link_posture",
+    "vlctrl.baselines.resolved_rate",
+    "vlctrl.baselines.damped_least_squares",
+    "vlctrl.baselines.operational_space",
+    "vlctrl.baselines.mink_ik",
+)
 
 
 def _load_all() -> None:

@@ -7,7 +7,9 @@ anything else reaching the top is a bug.
 from __future__ import annotations
 
 __all__ = [
+    "BondGraphError",
     "ConfigError",
+    "LogReadError",
     "ModelError",
     "OutputExistsError",
     "UnreachableReferenceError",
@@ -35,3 +37,11 @@ class ModelError(VlctrlError):
 
 class OutputExistsError(VlctrlError):
     """The output directory holds an earlier run and `--force` was not given."""
+
+
+class LogReadError(VlctrlError):
+    """A run log (MCAP) is missing, not MCAP, or cut short (says what could be read)."""
+
+
+class BondGraphError(VlctrlError):
+    """A bond graph is ill-formed or cannot be solved (names the element at fault)."""

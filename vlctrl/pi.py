@@ -10,18 +10,26 @@ logged as "integral" is in metres, not in a realisation's arbitrary units.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from vlctrl.errors import ConfigError
+
+if TYPE_CHECKING:
+    import control
+
+# python-control is imported where it is used: it costs ~2 s (scipy.signal, pyplot), which
+# commands that run nothing (list, model, inspect) should not pay.
 
 __all__ = ["DiscretePI", "pi_transfer_function"]
 
 
 def pi_transfer_function(kp: float, ki: float) -> control.TransferFunction:
     """The continuous PI, C(s) = Kp + Ki/s = (Kp*s + Ki)/s."""
+    import control
+
     return control.tf([kp, ki], [1.0, 0.0])
 
 
@@ -53,6 +61,8 @@ class DiscretePI:
             raise ConfigError(f"PI sample time must be positive, got {dt}")
         if ki == 0.0:  # the tf would cancel to a pure gain; no integrator to discretise
             return cls(kp=kp, ki=ki, dt=dt, direct=kp, integral_gain=0.0)
+        import control
+
         discrete = control.c2d(pi_transfer_function(kp, ki), dt, method="tustin")
         num = np.atleast_1d(np.squeeze(discrete.num[0][0])) / discrete.den[0][0][0]
         den = np.atleast_1d(np.squeeze(discrete.den[0][0])) / discrete.den[0][0][0]
@@ -68,6 +78,8 @@ class DiscretePI:
 
     def transfer_function(self) -> control.TransferFunction:
         """The discrete transfer function this filter realises (for checks)."""
+        import control
+
         return control.tf(
             [self.direct, self.integral_gain * self.dt - self.direct], [1.0, -1.0], self.dt
         )

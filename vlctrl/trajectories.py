@@ -105,12 +105,12 @@ class SinusoidTrajectory(Trajectory):
 
     def position(self, t: ArrayLike) -> FloatArray:
         t_ = np.asarray(t, dtype=float)[..., None, None]
-        return self.offset + np.sum(self._amp * np.sin(self._omega * t_ + self._phase), axis=-1)
+        return self.offset + (self._amp * np.sin(self._omega * t_ + self._phase)).sum(axis=-1)
 
     def velocity(self, t: ArrayLike) -> FloatArray:
         t_ = np.asarray(t, dtype=float)[..., None, None]
         rate = self._amp * self._omega
-        return np.sum(rate * np.cos(self._omega * t_ + self._phase), axis=-1)
+        return (rate * np.cos(self._omega * t_ + self._phase)).sum(axis=-1)
 
     @property
     def terms(self) -> tuple[tuple[Sinusoid, ...], tuple[Sinusoid, ...]]:

@@ -17,7 +17,7 @@ from vlctrl.errors import VlctrlError
 __all__ = ["COMMANDS", "main"]
 
 # Subcommand modules under vlctrl.cli, in the order `vlctrl --help` lists them.
-COMMANDS = ("run", "model", "tune", "list")
+COMMANDS = ("run", "model", "tune", "list", "inspect", "bench", "validate", "reproduce")
 
 
 class ArgumentParser(argparse.ArgumentParser):

@@ -34,7 +34,14 @@ from typing import Any
 import tomli_w
 
 from vlctrl import paper
-from vlctrl.config import PLANES, Gains, Scenario, load_scenario_file, scenario_from_mapping
+from vlctrl.config import (
+    PLANES,
+    Gains,
+    Scenario,
+    is_finite_number,
+    load_scenario_file,
+    scenario_from_mapping,
+)
 from vlctrl.controllers import controller_names
 from vlctrl.errors import ConfigError
 from vlctrl.gains import GAIN_SET_NAMES, TUNED_GAINS, describe_gains, gain_space
@@ -200,7 +207,7 @@ def _names(value: Any, key: str, valid: Sequence[str], where: str) -> tuple[str,
 
 
 def _number(value: Any, key: str, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+    if not is_finite_number(value):
         raise ConfigError(f"{where}: {key} must be a finite number, got {value!r}")
     if value <= 0:
         raise ConfigError(f"{where}: {key} must be positive, got {value!r}")
@@ -232,12 +239,7 @@ def matrix_from_mapping(
             raise ConfigError(f"{source}: [gains.{name}] must give exactly kp and ki")
         for key in ("kp", "ki"):
             value = table[key]
-            if (
-                isinstance(value, bool)
-                or not isinstance(value, int | float)
-                or not math.isfinite(value)
-                or value < 0
-            ):
+            if not is_finite_number(value) or value < 0:
                 raise ConfigError(f"{source}: [gains.{name}] {key} must be >= 0, got {value!r}")
         custom[name] = Gains(kp=float(table["kp"]), ki=float(table["ki"]), name=name)
     gain_names = (*GAIN_SET_NAMES, *custom)

@@ -28,6 +28,7 @@ __all__ = [
     "SimParams",
     "TrajectorySpec",
     "default_initial_angles",
+    "is_finite_number",
     "load_scenario_file",
     "merge_mappings",
     "scenario_from_mapping",
@@ -286,6 +287,11 @@ def _check_keys(data: Mapping[str, Any], allowed: set[str], where: str) -> None:
         raise ConfigError(
             f"{where}: unknown key {unknown[0]!r} (valid: {', '.join(sorted(allowed))})"
         )
+
+
+def is_finite_number(value: Any) -> bool:
+    """Whether ``value`` is an int or float (not a bool) and finite."""
+    return not isinstance(value, bool) and isinstance(value, int | float) and math.isfinite(value)
 
 
 def _positive(value: Any, what: str) -> float:

@@ -8,7 +8,6 @@ transient included, because an actuator has to deliver those too.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -17,6 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from vlctrl.closed_loop import Recording
 from vlctrl.kinematics import tip_position
+from vlctrl.outputs import json_safe
 from vlctrl.trajectories import Trajectory
 
 __all__ = ["Metrics", "compute_metrics", "tip_error", "window_mask"]
@@ -53,22 +53,13 @@ class Metrics:
     wall_time_s: float
 
     def to_json(self) -> dict[str, Any]:
-        """Plain values, with NaN as None (JSON has no NaN)."""
-
-        def clean(value: Any) -> Any:
-            if isinstance(value, float):
-                return None if math.isnan(value) else value
-            if isinstance(value, dict):
-                return {k: clean(v) for k, v in value.items()}
-            if isinstance(value, list | tuple):
-                return [clean(v) for v in value]
-            return value
+        """Plain values, with NaN as None (JSON has no NaN; see `vlctrl.outputs.json_safe`)."""
 
         return {
-            "max_abs_error_mm": clean(self.max_abs_error_mm),
-            "rms_error_mm": clean(self.rms_error_mm),
-            "peak_torque_nm": clean(self.peak_torque_nm),
-            "rms_torque_nm": clean(self.rms_torque_nm),
+            "max_abs_error_mm": json_safe(self.max_abs_error_mm),
+            "rms_error_mm": json_safe(self.rms_error_mm),
+            "peak_torque_nm": json_safe(self.peak_torque_nm),
+            "rms_torque_nm": json_safe(self.rms_torque_nm),
             "window_s": list(self.window_s),
             "samples_in_window": self.samples_in_window,
             "diverged": self.diverged,

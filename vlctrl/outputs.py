@@ -8,11 +8,14 @@ leaves the files it had finished.
 from __future__ import annotations
 
 import json
+import math
 import os
 import tempfile
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from vlctrl.errors import ConfigError, OutputExistsError
 
@@ -20,6 +23,7 @@ __all__ = [
     "atomic_write_bytes",
     "atomic_write_json",
     "atomic_write_text",
+    "json_safe",
     "prepare_output_dir",
     "publish_temporary",
 ]
@@ -95,3 +99,24 @@ def atomic_write_text(path: str | Path, text: str) -> Path:
 def atomic_write_json(path: str | Path, data: Any) -> Path:
     """Write ``data`` as indented JSON atomically (NaN is refused: use None)."""
     return atomic_write_text(path, json.dumps(data, indent=2, allow_nan=False) + "\n")
+
+
+def json_safe(value: Any) -> Any:
+    """``value`` as plain JSON values: NaN and infinities as None, numpy values as Python ones.
+
+    Mappings (keys as strings), lists and tuples are converted recursively;
+    a complex number becomes ``{"re": ..., "im": ...}``.
+    """
+    if isinstance(value, dict):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_safe(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return json_safe(value.tolist())
+    if isinstance(value, np.generic):
+        return json_safe(value.item())
+    if isinstance(value, complex):
+        return {"re": json_safe(value.real), "im": json_safe(value.imag)}
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value

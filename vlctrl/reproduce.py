@@ -51,7 +51,7 @@ from vlctrl.config import Gains, Scenario, load_scenario_file, merge_mappings, s
 from vlctrl.errors import ConfigError, VlctrlError
 from vlctrl.gains import PAPER_GAINS, TUNED_GAINS
 from vlctrl.metrics import tip_error, window_mask
-from vlctrl.outputs import atomic_write_json, atomic_write_text
+from vlctrl.outputs import atomic_write_json, atomic_write_text, json_safe
 from vlctrl.results import run_record, versions
 from vlctrl.runner import run_scenario
 from vlctrl.sweep import SweepResult, run_many
@@ -423,26 +423,9 @@ def reproduce(
     }
     report = render_report(reproduction, sweep_records, data, out)
     data["wall_time_s"]["total"] = time.perf_counter() - started
-    atomic_write_json(out / "analysis.json", _clean(data))
+    atomic_write_json(out / "analysis.json", json_safe(data))
     atomic_write_text(out / "report.md", report)
     return data
-
-
-def _clean(value: Any) -> Any:
-    """JSON-safe: NaN and infinities as None, numpy values as Python ones."""
-    if isinstance(value, dict):
-        return {str(k): _clean(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_clean(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _clean(value.tolist())
-    if isinstance(value, np.generic):
-        return _clean(value.item())
-    if isinstance(value, complex):
-        return {"re": _clean(value.real), "im": _clean(value.imag)}
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
 
 
 def _metric(record: dict[str, Any] | None, key: str) -> dict[str, float | None]:

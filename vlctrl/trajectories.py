@@ -25,6 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from vlctrl import paper
+from vlctrl.config import is_finite_number
 from vlctrl.errors import ConfigError, UnreachableReferenceError
 from vlctrl.kinematics import reach
 from vlctrl.registry import Registry
@@ -193,11 +194,7 @@ def _resolve(params: Mapping[str, Any], defaults: Mapping[str, Any], where: str)
     for key, default in defaults.items():
         value = resolved[key]
         if isinstance(default, float):
-            if (
-                isinstance(value, bool)
-                or not isinstance(value, int | float)
-                or not math.isfinite(value)
-            ):
+            if not is_finite_number(value):
                 raise ConfigError(f"{where}: {key} must be a finite number, got {value!r}")
             resolved[key] = float(value)
     return resolved

@@ -31,7 +31,7 @@ from vlctrl.closed_loop import Recording, run_closed_loop
 from vlctrl.config import Scenario
 from vlctrl.controller import Controller
 from vlctrl.kinematics import tip_position
-from vlctrl.outputs import atomic_write_bytes, atomic_write_json
+from vlctrl.outputs import atomic_write_bytes, atomic_write_json, json_safe
 from vlctrl.results import versions
 from vlctrl.runner import prepare
 
@@ -205,18 +205,7 @@ def validation_record(v: Validation) -> dict[str, Any]:
         },
         "versions": {**versions(), "scipy": scipy.__version__},
     }
-    return _finite(record)
-
-
-def _finite(value: Any) -> Any:
-    """NaN and infinities become None (JSON has neither)."""
-    if isinstance(value, float) and not np.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_finite(v) for v in value]
-    return value
+    return json_safe(record)
 
 
 def write_validation(out: Path, v: Validation) -> list[Path]:

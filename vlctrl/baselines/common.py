@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from vlctrl.config import Gains
+from vlctrl.config import Gains, is_finite_number
 from vlctrl.controllers import ControllerContext, check_options
 from vlctrl.errors import ConfigError
 from vlctrl.gains import gain_space
@@ -154,7 +154,7 @@ def number_option(
 ) -> float:
     """A finite number option >= ``minimum``; ConfigError naming it otherwise."""
     value = options[key]
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+    if not is_finite_number(value):
         raise ConfigError(f"controller {name}: option {key} must be a finite number, got {value!r}")
     if value < minimum:
         raise ConfigError(f"controller {name}: option {key} must be >= {minimum:g}, got {value!r}")

@@ -39,11 +39,12 @@ from typing import Any
 
 import numpy as np
 
+from vlctrl.arm.kinematics import joint_positions
 from vlctrl.bondgraph_ref import simulate_reference
-from vlctrl.config import Scenario, scenario_from_mapping
-from vlctrl.kinematics import joint_positions
-from vlctrl.results import versions
-from vlctrl.validate import Validation, validate
+from vlctrl.results.records import versions
+from vlctrl.scenario.loading import scenario_from_mapping
+from vlctrl.scenario.specs import Scenario
+from vlctrl.studies.validation import Validation, validate
 
 PAD_STIFFNESSES = (1e3, 1e4, 1e5, 1e6)  # [N/m]
 DEVIATION_HEADER = f"{'tip dev [m]':>12} {'joint dev [rad]':>16} {'solver [s]':>11}"

@@ -22,8 +22,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from vlctrl.config import Scenario, SimParams, scenario_from_mapping
-from vlctrl.sweep import run_many
+from vlctrl.scenario.loading import scenario_from_mapping
+from vlctrl.scenario.specs import Scenario, SimParams
+from vlctrl.studies.sweep import run_many
 
 TRAJECTORIES = ("circle", "eight", "knot")
 GAIN_SETS = ("paper", "tuned")

@@ -24,12 +24,13 @@ import tempfile
 import time
 from pathlib import Path
 
-from vlctrl.closed_loop import run_closed_loop
-from vlctrl.config import Scenario, load_scenario_file, scenario_from_mapping
-from vlctrl.inspect import read_log
-from vlctrl.metrics import compute_metrics
-from vlctrl.recorders import DEFAULT_LOG_RATE_HZ, McapRecorder
-from vlctrl.runner import Prepared, prepare
+from vlctrl.results.log_reader import read_log
+from vlctrl.results.mcap import DEFAULT_LOG_RATE_HZ, McapRecorder
+from vlctrl.results.metrics import compute_metrics
+from vlctrl.scenario.loading import load_scenario_file, scenario_from_mapping
+from vlctrl.scenario.specs import Scenario
+from vlctrl.sim.loop import run_closed_loop
+from vlctrl.sim.runner import Prepared, prepare
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 CASES = ("case1_circle", "case2_eight", "case3_knot")

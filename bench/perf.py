@@ -5,25 +5,25 @@ dt = 1e-4 s, the default RK4 integrator unless a row says otherwise):
 
 - ``bare``: a Python loop of ``mujoco.mj_step`` on the arm's model [us/step],
   and MuJoCo's own loop in C (``mj_step(model, data, nstep)``) for scale;
-- ``closed loop``: `vlctrl.closed_loop.run_closed_loop` with the virtual-link
+- ``closed loop``: `vlctrl.sim.loop.run_closed_loop` with the virtual-link
   controller (the compiled loop, what ``vlctrl run`` uses), its wall time
   over its steps [us/step], and its ratio to ``bare`` (goal <= 1.5);
-- ``+ MCAP log``: the same run with `vlctrl.recorders.McapRecorder` at the
+- ``+ MCAP log``: the same run with `vlctrl.results.mcap.McapRecorder` at the
   default rate, recorder construction to finished file, and its ratio to the
   run without it;
 - ``numpy path``: the same run with ``compiled=False`` (the readable numpy law
   around ``mj_step``; what controllers without a compiled law cost);
-- ``batched``: `vlctrl.batch.run_batch` on ``--arms`` arms (each its own
+- ``batched``: `vlctrl.sim.batch.run_batch` on ``--arms`` arms (each its own
   gains) on both threads, controlled arm-steps per second of its loop, and
   ``bare batched``: the same combined models stepped by ``mj_step`` alone on
   as many threads (goal: >= 1e6 arm-steps/s, about 40 % of bare); for RK4 and
   for Euler;
-- ``sweep``: `vlctrl.sweep.run_many` of ``--sweep`` such scenarios on the
+- ``sweep``: `vlctrl.studies.sweep.run_many` of ``--sweep`` such scenarios on the
   local executor with as many workers, end to end (process pool, prepare,
   batches), in arm-steps per second and against running them one by one in
   the compiled loop (``closed loop`` above);
 - ``controller``: the virtual-link law's own cost per step for N = 3, 5, 10,
-  20, 50 links, the compiled kernel (`vlctrl.kernels.tip_pi_law`, called in
+  20, 50 links, the compiled kernel (`vlctrl.control.kernels.tip_pi_law`, called in
   a numba loop) and the numpy law (`VirtualLinkController.torques` for one
   arm);
 - ``bond-graph reference``: `vlctrl.bondgraph_ref.simulate_reference`'s wall
@@ -56,16 +56,17 @@ import mujoco
 import numba
 import numpy as np
 
-from vlctrl.batch import combined_model, run_batch
-from vlctrl.closed_loop import run_closed_loop
-from vlctrl.config import Scenario, scenario_from_mapping
+from vlctrl.arm.model import reset_to_initial
+from vlctrl.control.kernels import VIRTUAL_LINK_MAP, tip_pi_law
 from vlctrl.controller import VirtualLinkController, tip_pi_compiled_law
-from vlctrl.kernels import VIRTUAL_LINK_MAP, tip_pi_law
-from vlctrl.model import reset_to_initial
-from vlctrl.outputs import atomic_write_json
-from vlctrl.results import versions
-from vlctrl.runner import Prepared, prepare
-from vlctrl.sweep import run_many
+from vlctrl.results.outputs import atomic_write_json
+from vlctrl.results.records import versions
+from vlctrl.scenario.loading import scenario_from_mapping
+from vlctrl.scenario.specs import Scenario
+from vlctrl.sim.batch import combined_model, run_batch
+from vlctrl.sim.loop import run_closed_loop
+from vlctrl.sim.runner import Prepared, prepare
+from vlctrl.studies.sweep import run_many
 
 RESULTS = Path(__file__).resolve().parent / "results" / "perf.json"
 LINKS = (3, 5, 10, 20, 50)
@@ -132,7 +133,7 @@ def closed_loop_us_per_step(prepared: Prepared, *, compiled: bool = True, steps:
 
 def logged_us_per_step(prepared: Prepared, folder: Path) -> float:
     """Recorder construction + loop + finished file, as `bench/logging_overhead.py` times it."""
-    from vlctrl.recorders import DEFAULT_LOG_RATE_HZ, McapRecorder
+    from vlctrl.results.mcap import DEFAULT_LOG_RATE_HZ, McapRecorder
 
     steps = prepared.scenario.sim.steps
     start = time.perf_counter()
@@ -156,7 +157,7 @@ def single_run_rows(prepared: Prepared, repeats: int) -> dict[str, float]:
     closed_loop_us_per_step(prepared, steps=10)  # compile or load the loop from numba's cache
     samples: dict[str, list[float]] = {}
     try:
-        from vlctrl.recorders import McapRecorder  # noqa: F401
+        from vlctrl.results.mcap import McapRecorder  # noqa: F401
     except ImportError:
         logging = False
     else:
@@ -237,7 +238,7 @@ def batch_rows(arms: list[Prepared], threads: int, repeats: int) -> dict[str, fl
 
 
 def sweep_arm_steps_per_s(scenarios: list[Scenario], workers: int) -> float:
-    """`vlctrl.sweep.run_many` on the local executor, end to end (pool, prepare, batches)."""
+    """`vlctrl.studies.sweep.run_many` on the local executor, end to end (pool, batches)."""
     start = time.perf_counter()
     results = run_many(scenarios, executor="local", workers=workers)
     elapsed = time.perf_counter() - start

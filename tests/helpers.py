@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from vlctrl.config import Scenario, merge_mappings, scenario_from_mapping
+from vlctrl.scenario.loading import merge_mappings, scenario_from_mapping
+from vlctrl.scenario.specs import Scenario
 
 
 def short_scenario(**overrides: Any) -> Scenario:

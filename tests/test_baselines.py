@@ -11,21 +11,21 @@ import numpy as np
 import pytest
 from helpers import short_scenario
 
-from vlctrl.baselines.common import (
+from vlctrl.arm.kinematics import tip_jacobian
+from vlctrl.control.baselines.common import (
     Posture,
     damped_inverse,
     null_space_posture_torque,
     reference_acceleration,
     tip_acceleration_bias,
 )
-from vlctrl.baselines.mink_ik import mink_available
+from vlctrl.control.baselines.mink_ik import mink_available
+from vlctrl.control.registry import controller_names
 from vlctrl.controller import VirtualLinkController
-from vlctrl.controllers import controller_names
 from vlctrl.errors import ConfigError
-from vlctrl.gains import GAIN_SPACES, TUNED_GAINS, named_gains
-from vlctrl.kinematics import tip_jacobian
-from vlctrl.runner import prepare, run_scenario
-from vlctrl.trajectories import CsvTrajectory, make_trajectory
+from vlctrl.references.trajectories import CsvTrajectory, make_trajectory
+from vlctrl.scenario.gains import GAIN_SPACES, TUNED_GAINS, named_gains
+from vlctrl.sim.runner import prepare, run_scenario
 
 BASELINES = [
     "jacobian-transpose",
@@ -111,7 +111,7 @@ def test_jacobian_transpose_torques_are_mujoco_jacobian_transpose_times_force(ar
 
 
 def test_jacobian_transpose_runs_compiled_and_matches_its_numpy_law() -> None:
-    from vlctrl.closed_loop import run_closed_loop
+    from vlctrl.sim.loop import run_closed_loop
 
     prepared = prepare(short_scenario(controller={"name": "jacobian-transpose", "gains": "tuned"}))
     assert prepared.controller.compiled() is not None
@@ -241,7 +241,7 @@ def test_controllers_without_the_papers_pi_default_to_their_tuned_gains() -> Non
 
 
 def test_mink_says_how_to_install_it_when_absent(monkeypatch: pytest.MonkeyPatch) -> None:
-    import vlctrl.baselines.mink_ik as mink_ik
+    import vlctrl.control.baselines.mink_ik as mink_ik
 
     monkeypatch.setattr(mink_ik, "mink_available", lambda: False)
     with pytest.raises(ConfigError, match=r"pip install 'vlctrl\[mink\]'"):
@@ -263,7 +263,7 @@ def test_mink_refuses_an_ik_rate_that_does_not_divide_the_control_rate() -> None
 )
 @pytest.mark.parametrize("name", BASELINES)
 def test_stored_tuned_gains_are_the_procedures_result(name: str) -> None:
-    from vlctrl.tuning import tune
+    from vlctrl.studies.tuning import tune
 
     _needs(name)
     result = tune(name)
@@ -278,8 +278,8 @@ def test_every_stored_tuned_gain_set_meets_the_tuning_rule() -> None:
     """The cheap half of the re-tune above: each stored set is feasible and has its gain margin."""
     from dataclasses import replace
 
-    from vlctrl.sweep import run_many
-    from vlctrl.tuning import Candidate, TuningResult, TuningRule
+    from vlctrl.studies.sweep import run_many
+    from vlctrl.studies.tuning import Candidate, TuningResult, TuningRule
 
     rule = TuningRule()
     names = [name for name in BASELINES if name != "mink" or mink_available()]

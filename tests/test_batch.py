@@ -11,14 +11,14 @@ import numpy as np
 import pytest
 from helpers import short_scenario
 
-from vlctrl.batch import CHUNK_STEPS, batch_key, combined_model, run_batch
-from vlctrl.closed_loop import run_closed_loop
-from vlctrl.config import Scenario
-from vlctrl.controller import Controller
+from vlctrl.arm.model import reset_to_initial
+from vlctrl.control.base import Controller
 from vlctrl.errors import ConfigError
-from vlctrl.metrics import Metrics, compute_metrics
-from vlctrl.model import reset_to_initial
-from vlctrl.runner import Prepared, prepare, run_scenario
+from vlctrl.results.metrics import Metrics, compute_metrics
+from vlctrl.scenario.specs import Scenario
+from vlctrl.sim.batch import CHUNK_STEPS, batch_key, combined_model, run_batch
+from vlctrl.sim.loop import run_closed_loop
+from vlctrl.sim.runner import Prepared, prepare, run_scenario
 
 SHORT = {"duration": 0.25, "window": [0.05]}  # 2500 steps: two full chunks and a partial one
 STIFF = {"kp": 300.0, "ki": 3e5}  # the virtual-link's tuned gains

@@ -9,12 +9,12 @@ from pathlib import Path
 
 import pytest
 
-from vlctrl.bench import ARMS, BENCH_TRAJECTORIES, full_matrix, plan, quick_matrix
 from vlctrl.cli import main
-from vlctrl.controllers import controller_names
+from vlctrl.control.registry import controller_names
 from vlctrl.errors import ConfigError
-from vlctrl.gains import GAIN_SPACES
-from vlctrl.runner import prepare
+from vlctrl.scenario.gains import GAIN_SPACES
+from vlctrl.sim.runner import prepare
+from vlctrl.studies.bench import ARMS, BENCH_TRAJECTORIES, full_matrix, plan, quick_matrix
 
 SHORT = ["--duration", "0.25", "--window", "0.1"]
 

@@ -1,6 +1,6 @@
 """The paper's arm (Fig. 2, Table II) and controller (Fig. 8) as bond graphs.
 
-MuJoCo and `vlctrl.kinematics` / `vlctrl.controller` appear here only as the
+MuJoCo and `vlctrl.arm.kinematics` / `vlctrl.controller` appear here only as the
 things the bond graphs are checked against.
 """
 
@@ -12,6 +12,8 @@ import mujoco
 import numpy as np
 import pytest
 
+from vlctrl.arm.kinematics import joint_positions, tip_jacobian, tip_position
+from vlctrl.arm.model import build_model
 from vlctrl.bondgraph import assign_causality, build_equations
 from vlctrl.bondgraph_ref import (
     ArmModuli,
@@ -24,11 +26,10 @@ from vlctrl.bondgraph_ref import (
     simulate_reference,
     tip_from_angles,
 )
-from vlctrl.config import ArmParams, SimParams, scenario_from_mapping
 from vlctrl.controller import virtual_link_torques
 from vlctrl.errors import BondGraphError, ConfigError
-from vlctrl.kinematics import joint_positions, tip_jacobian, tip_position
-from vlctrl.model import build_model
+from vlctrl.scenario.loading import scenario_from_mapping
+from vlctrl.scenario.specs import ArmParams, SimParams
 
 
 def random_arm(rng: np.random.Generator, links: int, plane: str = "vertical") -> ArmParams:

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from helpers import short_scenario
 
-from vlctrl.closed_loop import ListRecorder, Recording, Sample, run_closed_loop
-from vlctrl.metrics import compute_metrics, window_mask
-from vlctrl.runner import prepare, run_scenario
+from vlctrl.results.metrics import compute_metrics, window_mask
+from vlctrl.sim.loop import ListRecorder, Recording, Sample, run_closed_loop
+from vlctrl.sim.runner import prepare, run_scenario
 
 
 @pytest.mark.parametrize("compiled", [True, False])

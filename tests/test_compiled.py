@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 from helpers import short_scenario
 
-from vlctrl.closed_loop import run_closed_loop
+from vlctrl.arm.kinematics import tip_jacobian, tip_velocity
+from vlctrl.control.kernels import JACOBIAN_TRANSPOSE_MAP, VIRTUAL_LINK_MAP, tip_pi_law
+from vlctrl.control.pi import DiscretePI
 from vlctrl.controller import VirtualLinkController, tip_pi_compiled_law, virtual_link_torques
-from vlctrl.kernels import JACOBIAN_TRANSPOSE_MAP, VIRTUAL_LINK_MAP, tip_pi_law
-from vlctrl.kinematics import tip_jacobian, tip_velocity
-from vlctrl.pi import DiscretePI
-from vlctrl.runner import prepare
+from vlctrl.sim.loop import run_closed_loop
+from vlctrl.sim.runner import prepare
 
 
 @pytest.mark.parametrize("seed", range(25))

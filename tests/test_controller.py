@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from vlctrl.arm.kinematics import joint_positions, tip_jacobian, tip_position
 from vlctrl.controller import (
     fold_links,
     reduce_chain,
@@ -15,7 +16,6 @@ from vlctrl.controller import (
     virtual_link_torques,
 )
 from vlctrl.errors import ConfigError
-from vlctrl.kinematics import joint_positions, tip_jacobian, tip_position
 
 
 def virtual_tip(arm) -> np.ndarray:  # type: ignore[no-untyped-def]

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from helpers import short_scenario
 
-from vlctrl.config import Scenario
 from vlctrl.errors import ConfigError
-from vlctrl.executors import open_executor
-from vlctrl.sweep import EXECUTORS, SweepResult, plan_units, run_many, run_one
+from vlctrl.scenario.specs import Scenario
+from vlctrl.studies.executors import open_executor
+from vlctrl.studies.sweep import EXECUTORS, SweepResult, plan_units, run_many, run_one
 
 SHORT = {"duration": 0.12, "window": [0.02]}
 

@@ -12,8 +12,7 @@ from helpers import short_scenario
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from PIL import GifImagePlugin, Image
 
-from vlctrl.closed_loop import run_closed_loop
-from vlctrl.figures import (
+from vlctrl.results.figures import (
     ANIMATION_FRAMES,
     error_figure,
     pose_indices,
@@ -22,10 +21,11 @@ from vlctrl.figures import (
     trajectory_figure,
     write_run_figures,
 )
-from vlctrl.inspect import read_log
-from vlctrl.metrics import compute_metrics
-from vlctrl.recorders import McapRecorder
-from vlctrl.runner import RunResult, prepare
+from vlctrl.results.log_reader import read_log
+from vlctrl.results.mcap import McapRecorder
+from vlctrl.results.metrics import compute_metrics
+from vlctrl.sim.loop import run_closed_loop
+from vlctrl.sim.runner import RunResult, prepare
 
 PNG = b"\x89PNG\r\n\x1a\n"
 

@@ -11,12 +11,12 @@ import pytest
 from helpers import short_scenario
 
 from vlctrl.cli import main
-from vlctrl.closed_loop import run_closed_loop
 from vlctrl.errors import LogReadError
-from vlctrl.inspect import read_log, tip_metrics
-from vlctrl.metrics import compute_metrics
-from vlctrl.recorders import McapRecorder
-from vlctrl.runner import prepare
+from vlctrl.results.log_reader import read_log, tip_metrics
+from vlctrl.results.mcap import McapRecorder
+from vlctrl.results.metrics import compute_metrics
+from vlctrl.sim.loop import run_closed_loop
+from vlctrl.sim.runner import prepare
 
 SHORT = ["--duration", "0.5", "--window", "0.2"]
 

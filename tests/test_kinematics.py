@@ -6,9 +6,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from vlctrl.config import ArmParams
-from vlctrl.kinematics import joint_positions, reach, tip_jacobian, tip_position, tip_velocity
-from vlctrl.model import build_model
+from vlctrl.arm.kinematics import joint_positions, reach, tip_jacobian, tip_position, tip_velocity
+from vlctrl.arm.model import build_model
+from vlctrl.scenario.specs import ArmParams
 
 
 def test_tip_and_jacobian_match_mujoco() -> None:

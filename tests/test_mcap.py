@@ -17,18 +17,19 @@ from helpers import short_scenario
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
+from vlctrl.arm.kinematics import tip_position
 from vlctrl.cli import main
-from vlctrl.closed_loop import Recording, Sample, run_closed_loop
-from vlctrl.config import Scenario, scenario_from_mapping
 from vlctrl.errors import ConfigError
-from vlctrl.figures import PRODUCTS as FIGURE_PRODUCTS
-from vlctrl.inspect import JsonDecoderFactory, read_log
-from vlctrl.kinematics import tip_position
-from vlctrl.metrics import compute_metrics
-from vlctrl.recorders import TOPICS, McapRecorder, frame_names, log_stride
-from vlctrl.recorders.schemas import foxglove_schema
-from vlctrl.results import versions
-from vlctrl.runner import Prepared, prepare
+from vlctrl.results.figures import PRODUCTS as FIGURE_PRODUCTS
+from vlctrl.results.log_reader import JsonDecoderFactory, read_log
+from vlctrl.results.mcap import TOPICS, McapRecorder, frame_names, log_stride
+from vlctrl.results.mcap.schemas import foxglove_schema
+from vlctrl.results.metrics import compute_metrics
+from vlctrl.results.records import versions
+from vlctrl.scenario.loading import scenario_from_mapping
+from vlctrl.scenario.specs import Scenario
+from vlctrl.sim.loop import Recording, Sample, run_closed_loop
+from vlctrl.sim.runner import Prepared, prepare
 
 RATE_HZ = 500.0  # every 20 steps of 1e-4 s
 

@@ -6,11 +6,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from vlctrl import paper
-from vlctrl.closed_loop import capture_mujoco_warnings
-from vlctrl.config import ArmParams, SimParams, default_initial_angles
+from vlctrl.arm.model import build_model, compile_mjcf, models_dir, render_mjcf, reset_to_initial
 from vlctrl.errors import ModelError
-from vlctrl.model import build_model, compile_mjcf, models_dir, render_mjcf, reset_to_initial
+from vlctrl.scenario import paper
+from vlctrl.scenario.specs import ArmParams, SimParams, default_initial_angles
+from vlctrl.sim.loop import capture_mujoco_warnings
 
 
 def planar3() -> mujoco.MjModel:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from vlctrl.arm.kinematics import joint_positions, tip_jacobian, tip_velocity
 from vlctrl.controller import (
     _chord_arm,
     _reduce_arrays,
@@ -12,7 +13,6 @@ from vlctrl.controller import (
     virtual_jacobian,
     virtual_link_torques,
 )
-from vlctrl.kinematics import joint_positions, tip_jacobian, tip_velocity
 
 
 def _random_arm(seed: int, batch: tuple[int, ...] = ()) -> tuple[np.ndarray, ...]:

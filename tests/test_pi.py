@@ -6,7 +6,7 @@ import control
 import numpy as np
 import pytest
 
-from vlctrl.pi import DiscretePI, pi_transfer_function
+from vlctrl.control.pi import DiscretePI, pi_transfer_function
 
 
 @pytest.mark.parametrize(

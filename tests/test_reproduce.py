@@ -11,12 +11,18 @@ import mujoco
 import numpy as np
 import pytest
 
-from vlctrl import paper
-from vlctrl.analysis import analyse_loop, drift, linearise_arm, predicted_error, reference_for
+from vlctrl.arm.model import build_model, reset_to_initial
 from vlctrl.cli import main
-from vlctrl.config import scenario_from_mapping
-from vlctrl.model import build_model, reset_to_initial
-from vlctrl.reproduce import CASES, GAIN_SETS, PLANES
+from vlctrl.scenario import paper
+from vlctrl.scenario.loading import scenario_from_mapping
+from vlctrl.studies.reproduce import CASES, GAIN_SETS, PLANES
+from vlctrl.studies.reproduce.analysis import (
+    analyse_loop,
+    drift,
+    linearise_arm,
+    predicted_error,
+    reference_for,
+)
 
 # Long enough for two samples of the circle's period (0.63 s) in the window, short otherwise.
 SHORT = ["--duration", "1.3", "--window", "0.3"]
@@ -135,7 +141,7 @@ def test_table_iii_crossover_is_kp_times_the_mobility() -> None:
 
 
 def test_linear_prediction_matches_the_simulated_tuned_circle() -> None:
-    from vlctrl.runner import run_scenario
+    from vlctrl.sim.runner import run_scenario
 
     scenario = scenario_from_mapping(
         {"controller": {"gains": "tuned"}, "sim": {"duration": 1.0, "window": [0.5]}}

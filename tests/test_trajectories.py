@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from vlctrl.errors import ConfigError, UnreachableReferenceError
-from vlctrl.trajectories import check_reachable, make_trajectory
+from vlctrl.references.trajectories import check_reachable, make_trajectory
 
 START = np.array([0.0193, 0.1097])
 CASES = [

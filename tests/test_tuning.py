@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from vlctrl.gains import TUNED_GAINS
-from vlctrl.tuning import TuningRule, format_table, tune
+from vlctrl.scenario.gains import TUNED_GAINS
+from vlctrl.studies.tuning import TuningRule, format_table, tune
 
 
 def test_stored_tuned_gains_are_the_procedures_result() -> None:

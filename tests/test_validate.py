@@ -16,8 +16,9 @@ import numpy as np
 import pytest
 
 from vlctrl.cli import main
-from vlctrl.config import Scenario, scenario_from_mapping
-from vlctrl.validate import validate, validation_record
+from vlctrl.scenario.loading import scenario_from_mapping
+from vlctrl.scenario.specs import Scenario
+from vlctrl.studies.validation import validate, validation_record
 
 TIP_BOUND_M = 1e-6
 JOINT_BOUND_RAD = 1e-5

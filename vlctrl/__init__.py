@@ -1,9 +1,17 @@
 """vlctrl: the virtual-link controller of Sutar et al. (2013), on MuJoCo, measured."""
 
-from vlctrl.config import ArmParams, ControllerSpec, Gains, Scenario, SimParams, TrajectorySpec
-from vlctrl.controller import Controller, VirtualArm, VirtualLinkController, reduce_chain
+from vlctrl.control.base import Controller
+from vlctrl.controller import VirtualArm, VirtualLinkController, reduce_chain
 from vlctrl.errors import VlctrlError
-from vlctrl.runner import RunResult, run_scenario
+from vlctrl.scenario.specs import (
+    ArmParams,
+    ControllerSpec,
+    Gains,
+    Scenario,
+    SimParams,
+    TrajectorySpec,
+)
+from vlctrl.sim.runner import RunResult, run_scenario
 
 __version__ = "0.1.0"
 

@@ -6,7 +6,7 @@ elements (`vlctrl.bondgraph`) whose MTF moduli are computed here, and
 integrated by scipy. What it shares with the MuJoCo run is the input, not
 the physics: the `ArmParams` (lengths, masses, rod inertias, armature,
 damping, plane, gravity, initial angles), the reference trajectory
-(`vlctrl.trajectories`) and the discrete PI (`vlctrl.pi.DiscretePI`).
+(`vlctrl.references.trajectories`) and the discrete PI (`vlctrl.control.pi.DiscretePI`).
 
 The plant (Fig. 2, Table II, for N links). Per joint i: a 1-junction of the
 relative joint rate theta_i' carrying the joint torque Se, the joint inertia
@@ -72,10 +72,10 @@ from vlctrl.bondgraph import (
     compile_graph,
     integrate,
 )
-from vlctrl.config import ArmParams, Scenario
+from vlctrl.control.pi import DiscretePI
 from vlctrl.errors import ConfigError
-from vlctrl.pi import DiscretePI
-from vlctrl.trajectories import check_reachable, make_trajectory
+from vlctrl.references.trajectories import check_reachable, make_trajectory
+from vlctrl.scenario.specs import ArmParams, Scenario
 
 __all__ = [
     "DEFAULT_PAD_STIFFNESS",
@@ -478,7 +478,7 @@ class _TorqueReader:
 
 @dataclass(frozen=True)
 class ReferenceResult:
-    """A reference run, sampled at the control steps like `vlctrl.closed_loop.Recording`.
+    """A reference run, sampled at the control steps like `vlctrl.sim.loop.Recording`.
 
     Row k holds the state at t[k] = k dt and the torque held over [t[k], t[k] + dt].
 

@@ -17,18 +17,17 @@ Every function here is pure and broadcasts over leading batch axes.
 
 from __future__ import annotations
 
-import abc
 from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from vlctrl.compiled import CompiledLaw
+from vlctrl.arm.kinematics import joint_positions, tip_velocity
+from vlctrl.control.base import CompiledLaw, Controller
+from vlctrl.control.kernels import TIP_PI_DIAGNOSTICS, VIRTUAL_LINK_MAP, tip_pi_scratch_size
+from vlctrl.control.pi import DiscretePI
 from vlctrl.errors import ConfigError
-from vlctrl.kernels import TIP_PI_DIAGNOSTICS, VIRTUAL_LINK_MAP, tip_pi_scratch_size
-from vlctrl.kinematics import joint_positions, tip_velocity
-from vlctrl.pi import DiscretePI
-from vlctrl.trajectories import Trajectory
+from vlctrl.references.trajectories import Trajectory
 
 __all__ = [
     "Controller",
@@ -243,41 +242,6 @@ def virtual_link_torques(
 # The controller interface and the paper's controller
 
 
-class Controller(abc.ABC):
-    """What the closed loop needs of a controller: reset, then torques each step.
-
-    ``q`` and ``qd`` are ``(N,)`` for one arm or ``(B, N)`` for a batch of B
-    identical arms; ``torques`` returns an array of the same shape. A
-    controller holds its own state (integrators) and knows nothing of logging:
-    recorders read `diagnostics` if they want its internals.
-    """
-
-    name: ClassVar[str] = "controller"
-
-    @abc.abstractmethod
-    def reset(self, q: FloatArray, qd: FloatArray) -> None:
-        """Clear internal state before a run starting at joint state (q, qd)."""
-
-    @abc.abstractmethod
-    def torques(self, t: float, q: FloatArray, qd: FloatArray) -> FloatArray:
-        """Joint torques [N*m] to apply over the step starting at time ``t`` [s]."""
-
-    def diagnostics(self) -> dict[str, FloatArray]:
-        """Internals of the last `torques` call, for recorders (may be empty)."""
-        return {}
-
-    def compiled(self) -> CompiledLaw | None:
-        """The same law for the compiled loop (`vlctrl.compiled`), or None if it has none.
-
-        Called after `reset`; the returned state continues from the controller's.
-        """
-        return None
-
-    def parameters(self) -> dict[str, Any]:
-        """The controller's settings as plain values, for results files."""
-        return {}
-
-
 class _LastStep(NamedTuple):  # a NamedTuple: made every step, and cheaper than a dataclass
     q: FloatArray
     force: FloatArray
@@ -288,7 +252,7 @@ class VirtualLinkController(Controller):
     r"""The paper's controller: PI on tip-velocity error, mapped by the virtual 2-link arm.
 
     Fig. 8 and Section IV: e = v_ref - v_tip, F = Kp e + Ki \int e dt (the
-    discrete PI of `vlctrl.pi`), tau = S^T J_v^T F (`virtual_link_torques`).
+    discrete PI of `vlctrl.control.pi`), tau = S^T J_v^T F (`virtual_link_torques`).
 
     Args:
         lengths: Real link lengths [m], ``(N,)``.
@@ -356,7 +320,7 @@ class VirtualLinkController(Controller):
 def tip_pi_compiled_law(
     torque_map: float, lengths: FloatArray, pi: DiscretePI, integral: FloatArray, split: int = 1
 ) -> CompiledLaw:
-    """The arrays `vlctrl.kernels.tip_pi_law` runs for a tip-PI controller of one arm."""
+    """The arrays `vlctrl.control.kernels.tip_pi_law` runs for a tip-PI controller of one arm."""
     params = np.concatenate([[torque_map, split, pi.direct, pi.integral_gain, pi.dt], lengths])
     state = np.zeros(tip_pi_scratch_size(lengths.shape[0]))
     state[:2] = integral

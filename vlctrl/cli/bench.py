@@ -8,10 +8,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from vlctrl.bench import full_matrix, load_matrix, plan, quick_matrix, run_bench
 from vlctrl.errors import ConfigError
-from vlctrl.outputs import prepare_output_dir
-from vlctrl.sweep import EXECUTORS
+from vlctrl.results.outputs import prepare_output_dir
+from vlctrl.studies.bench import full_matrix, load_matrix, plan, quick_matrix, run_bench
+from vlctrl.studies.sweep import EXECUTORS
 
 __all__ = ["register"]
 
@@ -109,7 +109,7 @@ def handle(args: argparse.Namespace) -> int:
     if args.window is not None:
         overrides["window"] = args.window
     if overrides:
-        from vlctrl.bench import matrix_from_mapping
+        from vlctrl.studies.bench import matrix_from_mapping
 
         matrix = matrix_from_mapping(overrides, matrix, source="command line")
     if args.workers is not None and args.workers < 1:

@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from vlctrl.errors import LogReadError
-from vlctrl.inspect import format_report, read_log
+from vlctrl.results.log_reader import format_report, read_log
 
 __all__ = ["register"]
 

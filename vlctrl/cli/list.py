@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from vlctrl.controllers import CONTROLLERS, controller_names
-from vlctrl.gains import TUNED_GAINS, describe_gains
-from vlctrl.trajectories import TRAJECTORIES
+from vlctrl.control.registry import CONTROLLERS, controller_names
+from vlctrl.references.trajectories import TRAJECTORIES
+from vlctrl.scenario.gains import TUNED_GAINS, describe_gains
 
 __all__ = ["register"]
 

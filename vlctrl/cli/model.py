@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from vlctrl.arm.model import compile_mjcf, render_mjcf
 from vlctrl.cli.scenario_args import add_arm_arguments
-from vlctrl.config import scenario_from_mapping
-from vlctrl.model import compile_mjcf, render_mjcf
+from vlctrl.scenario.loading import scenario_from_mapping
 
 __all__ = ["register"]
 

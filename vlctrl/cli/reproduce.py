@@ -10,8 +10,8 @@ from pathlib import Path
 from typing import Any
 
 from vlctrl.errors import ConfigError
-from vlctrl.outputs import prepare_output_dir
-from vlctrl.sweep import EXECUTORS
+from vlctrl.results.outputs import prepare_output_dir
+from vlctrl.studies.sweep import EXECUTORS
 
 __all__ = ["register"]
 
@@ -79,7 +79,7 @@ def _command(args: argparse.Namespace) -> str:
 def handle(args: argparse.Namespace) -> int:
     """Check the flags, then reproduce."""
     # Imported here: vlctrl.reproduce pulls in python-control, which other commands need not load.
-    from vlctrl.reproduce import (
+    from vlctrl.studies.reproduce import (
         CASES,
         PRODUCTS,
         ReproduceSettings,

@@ -1,7 +1,7 @@
 """``vlctrl run``: one closed-loop run, written to DIR/metrics.json with its scenario and model.
 
-By default the run also writes DIR/run.mcap (the MCAP log, `vlctrl.recorders`)
-and the paper's figures (`vlctrl.figures`); a run that fails part way still
+By default the run also writes DIR/run.mcap (the MCAP log, `vlctrl.results.mcap`)
+and the paper's figures (`vlctrl.results.figures`); a run that fails part way still
 finishes its log and writes its metrics.
 """
 
@@ -16,15 +16,16 @@ from typing import Any
 
 import tomli_w
 
-from vlctrl import figures
 from vlctrl.cli.scenario_args import add_scenario_arguments, scenario_from_args
-from vlctrl.closed_loop import Recorder, Recording, Sample, run_closed_loop
-from vlctrl.config import Scenario, scenario_to_mapping
-from vlctrl.metrics import Metrics, compute_metrics
-from vlctrl.outputs import atomic_write_json, atomic_write_text, prepare_output_dir
-from vlctrl.recorders import DEFAULT_LOG_RATE_HZ, McapRecorder, log_stride
-from vlctrl.results import describe_scenario, run_record
-from vlctrl.runner import Prepared, RunResult, prepare
+from vlctrl.results import figures
+from vlctrl.results.mcap import DEFAULT_LOG_RATE_HZ, McapRecorder, log_stride
+from vlctrl.results.metrics import Metrics, compute_metrics
+from vlctrl.results.outputs import atomic_write_json, atomic_write_text, prepare_output_dir
+from vlctrl.results.records import describe_scenario, run_record
+from vlctrl.scenario.loading import scenario_to_mapping
+from vlctrl.scenario.specs import Scenario
+from vlctrl.sim.loop import Recorder, Recording, Sample, run_closed_loop
+from vlctrl.sim.runner import Prepared, RunResult, prepare
 
 __all__ = ["register"]
 

@@ -12,14 +12,9 @@ import math
 from pathlib import Path
 from typing import Any
 
-from vlctrl.config import (
-    PLANES,
-    Scenario,
-    load_scenario_file,
-    merge_mappings,
-    scenario_from_mapping,
-)
 from vlctrl.errors import ConfigError
+from vlctrl.scenario.loading import load_scenario_file, merge_mappings, scenario_from_mapping
+from vlctrl.scenario.specs import PLANES, Scenario
 
 __all__ = ["add_arm_arguments", "add_scenario_arguments", "scenario_from_args"]
 

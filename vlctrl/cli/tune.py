@@ -1,4 +1,4 @@
-"""``vlctrl tune``: run the gain-tuning procedure of `vlctrl.tuning` and print its table."""
+"""``vlctrl tune``: run the gain-tuning procedure of `vlctrl.studies.tuning` and print its table."""
 
 from __future__ import annotations
 
@@ -6,10 +6,10 @@ import argparse
 import sys
 from typing import Any
 
-from vlctrl.controllers import controller_names
+from vlctrl.control.registry import controller_names
 from vlctrl.errors import ConfigError
-from vlctrl.gains import describe_gains
-from vlctrl.tuning import TuningRule, format_table, tune
+from vlctrl.scenario.gains import describe_gains
+from vlctrl.studies.tuning import TuningRule, format_table, tune
 
 __all__ = ["register"]
 

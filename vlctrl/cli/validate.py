@@ -17,10 +17,10 @@ from vlctrl.bondgraph_ref import (
     check_modelled_controller,
 )
 from vlctrl.cli.scenario_args import add_scenario_arguments, scenario_from_args
-from vlctrl.config import load_scenario_file
 from vlctrl.errors import ConfigError, VlctrlError
-from vlctrl.outputs import atomic_write_json, prepare_output_dir
-from vlctrl.validate import PRODUCTS, validate, write_validation
+from vlctrl.results.outputs import atomic_write_json, prepare_output_dir
+from vlctrl.scenario.loading import load_scenario_file
+from vlctrl.studies.validation import PRODUCTS, validate, write_validation
 
 __all__ = ["DEFAULT_DURATION_S", "register"]
 

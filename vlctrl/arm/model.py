@@ -1,0 +1,107 @@
+"""The MuJoCo models: rendering models/planar_n.xml.j2 for an `ArmParams`, compiling, checking.
+
+`models/planar3.xml` is the hand-written paper arm; the template renders any
+N-link arm (and the paper arm again, which the tests hold to the same
+dynamics). Both live in the repository's ``models/`` folder, which a wheel
+install carries inside the package as ``vlctrl/_models``.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+import jinja2
+import mujoco
+import numpy as np
+
+from vlctrl.errors import ModelError
+from vlctrl.scenario.specs import ArmParams, SimParams
+
+__all__ = [
+    "MJCF_INTEGRATORS",
+    "build_model",
+    "compile_mjcf",
+    "models_dir",
+    "render_mjcf",
+    "reset_to_initial",
+    "warning_counts",
+]
+
+MJCF_INTEGRATORS = {
+    "euler": "Euler",
+    "implicitfast": "implicitfast",
+    "implicit": "implicit",
+    "rk4": "RK4",
+}
+
+
+def models_dir() -> Path:
+    """The folder holding planar3.xml and planar_n.xml.j2 (packaged copy first, then the repo's)."""
+    here = Path(__file__).resolve().parent
+    for candidate in (here.parent / "_models", here.parents[1] / "models"):
+        if (candidate / "planar_n.xml.j2").is_file():
+            return candidate
+    raise ModelError(f"cannot find the models folder next to {here}")
+
+
+@lru_cache(maxsize=1)
+def _template() -> jinja2.Template:
+    env = jinja2.Environment(
+        loader=jinja2.FileSystemLoader(models_dir()),
+        undefined=jinja2.StrictUndefined,
+        autoescape=False,
+        keep_trailing_newline=True,
+    )
+    return env.get_template("planar_n.xml.j2")
+
+
+def render_mjcf(arm: ArmParams, sim: SimParams | None = None, *, name: str | None = None) -> str:
+    """MJCF text of ``arm`` from the template, with ``sim``'s step and integrator."""
+    sim = sim or SimParams()
+    links = [
+        {"length": length, "mass": mass, "inertia": inertia}
+        for length, mass, inertia in zip(arm.lengths, arm.masses, arm.rod_inertias, strict=True)
+    ]
+    return _template().render(
+        name=name or f"planar{arm.links}",
+        links=links,
+        armature=arm.joint_inertia,
+        damping=arm.joint_damping,
+        gravity=" ".join(repr(g) for g in arm.gravity_vector),
+        plane=arm.plane,
+        timestep=repr(sim.physics_dt),
+        integrator=MJCF_INTEGRATORS[sim.integrator],
+        initial=[repr(a) for a in arm.initial_angles],
+    )
+
+
+def compile_mjcf(xml: str) -> mujoco.MjModel:
+    """Compile MJCF text; ModelError with MuJoCo's message if it does not compile."""
+    try:
+        return mujoco.MjModel.from_xml_string(xml)
+    except ValueError as exc:
+        first_line = str(exc).strip().splitlines()[0] if str(exc).strip() else "unknown error"
+        raise ModelError(f"MuJoCo cannot compile the model: {first_line}") from None
+
+
+def build_model(arm: ArmParams, sim: SimParams | None = None) -> mujoco.MjModel:
+    """Render and compile the MuJoCo model of ``arm``."""
+    return compile_mjcf(render_mjcf(arm, sim))
+
+
+def reset_to_initial(model: mujoco.MjModel, data: mujoco.MjData) -> None:
+    """Reset ``data`` to the ``initial`` keyframe (the paper's start pose) and run forward."""
+    key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "initial")
+    if key < 0:
+        raise ModelError("the model has no keyframe named 'initial'")
+    mujoco.mj_resetDataKeyframe(model, data, key)
+    mujoco.mj_forward(model, data)
+
+
+def warning_counts(data: mujoco.MjData) -> dict[str, int]:
+    """MuJoCo warnings raised so far on ``data``, by name (only the non-zero ones)."""
+    counts = np.asarray(data.warning.number)
+    return {
+        mujoco.mjtWarning(i).name: int(n) for i, n in enumerate(counts) if n and i < len(counts)
+    }

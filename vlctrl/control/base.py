@@ -1,0 +1,110 @@
+"""What the closed loop needs of a controller, and what a controller factory is given.
+
+`Controller` is the one interface every controller implements (the paper's,
+the baselines, and a user's own): `reset`, then `torques` each control step.
+`ControllerContext` is what a registered factory receives to build one.
+`CompiledLaw` is the optional compiled twin of a controller's law that the
+compiled loops (`vlctrl.sim.compiled`) run without returning to Python.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    import mujoco
+
+    from vlctrl.references.trajectories import Trajectory
+    from vlctrl.scenario.specs import ArmParams, ControllerSpec
+
+__all__ = ["CompiledLaw", "Controller", "ControllerContext", "FloatArray"]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class CompiledLaw:
+    """A control law the compiled loops can run: `vlctrl.control.kernels.tip_pi_law`'s arrays.
+
+    Attributes:
+        params: The law's constants, float64 (layout in `vlctrl.control.kernels`).
+        state: Its mutable state, float64.
+        diagnostics: (name, size) of each diagnostic in a step's row, in order.
+    """
+
+    params: FloatArray
+    state: FloatArray
+    diagnostics: tuple[tuple[str, int], ...]
+
+    @property
+    def diagnostics_size(self) -> int:
+        """Length of one step's diagnostics row."""
+        return sum(size for _, size in self.diagnostics)
+
+    def split_diagnostics(self, row: FloatArray) -> dict[str, FloatArray]:
+        """Name the columns of a diagnostics row as the law laid them out."""
+        out: dict[str, FloatArray] = {}
+        start = 0
+        for name, size in self.diagnostics:
+            out[name] = row[..., start : start + size]
+            start += size
+        return out
+
+
+@dataclass(frozen=True)
+class ControllerContext:
+    """What a controller factory may use to build its controller.
+
+    Attributes:
+        spec: The controller's name, gains, reduction and options.
+        arm: The arm it controls (lengths, masses, ...).
+        reference: The tip reference trajectory.
+        dt: Control step [s].
+        model: The compiled MuJoCo model, for model-based controllers.
+    """
+
+    spec: ControllerSpec
+    arm: ArmParams
+    reference: Trajectory
+    dt: float
+    model: mujoco.MjModel
+
+
+class Controller(abc.ABC):
+    """What the closed loop needs of a controller: reset, then torques each step.
+
+    ``q`` and ``qd`` are ``(N,)`` for one arm or ``(B, N)`` for a batch of B
+    identical arms; ``torques`` returns an array of the same shape. A
+    controller holds its own state (integrators) and knows nothing of logging:
+    recorders read `diagnostics` if they want its internals.
+    """
+
+    name: ClassVar[str] = "controller"
+
+    @abc.abstractmethod
+    def reset(self, q: FloatArray, qd: FloatArray) -> None:
+        """Clear internal state before a run starting at joint state (q, qd)."""
+
+    @abc.abstractmethod
+    def torques(self, t: float, q: FloatArray, qd: FloatArray) -> FloatArray:
+        """Joint torques [N*m] to apply over the step starting at time ``t`` [s]."""
+
+    def diagnostics(self) -> dict[str, FloatArray]:
+        """Internals of the last `torques` call, for recorders (may be empty)."""
+        return {}
+
+    def compiled(self) -> CompiledLaw | None:
+        """The same law for the compiled loop (`vlctrl.sim.compiled`), or None if it has none.
+
+        Called after `reset`; the returned state continues from the controller's.
+        """
+        return None
+
+    def parameters(self) -> dict[str, Any]:
+        """The controller's settings as plain values, for results files."""
+        return {}

@@ -1,0 +1,430 @@
+"""Read a run's MCAP log back: channels, counts, time span, scenario, and the error metrics.
+
+The metrics are recomputed from /tip alone (reference minus actual tip, per
+axis, over the scenario's metric window), so they check the log against the
+run's metrics.json: they agree to the log's decimation (docs/inspect.md says
+how closely). A truncated file (a run killed hard, or a copy cut short) is
+read as far as it goes and says where it stopped.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+from mcap.decoder import DecoderFactory
+from mcap.reader import make_reader
+from mcap.records import Attachment, Channel, Footer, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+from numpy.typing import NDArray
+
+from vlctrl.errors import ConfigError, LogReadError
+from vlctrl.results.metrics import window_mask
+from vlctrl.scenario.loading import scenario_from_mapping
+from vlctrl.scenario.specs import Scenario
+
+__all__ = [
+    "MCAP_MAGIC",
+    "ChannelSummary",
+    "JsonDecoderFactory",
+    "RunLog",
+    "TipMetrics",
+    "TipSeries",
+    "format_report",
+    "read_log",
+    "tip_metrics",
+]
+
+FloatArray = NDArray[np.float64]
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+class JsonDecoderFactory(DecoderFactory):
+    """Decodes messages whose channel says ``message_encoding = "json"``."""
+
+    def decoder_for(
+        self, message_encoding: str, schema: Schema | None
+    ) -> Callable[[bytes], Any] | None:
+        return json.loads if message_encoding == "json" else None
+
+
+@dataclass(frozen=True)
+class ChannelSummary:
+    """One channel of the log: topic, schema name, message count and time span [ns]."""
+
+    topic: str
+    schema: str
+    messages: int
+    start_ns: int | None
+    end_ns: int | None
+
+
+@dataclass(frozen=True)
+class TipSeries:
+    """The /tip messages as arrays: times [s], reference and actual tip position [m], ``(K, 2)``."""
+
+    t: FloatArray
+    step: NDArray[np.int64]
+    reference: FloatArray
+    actual: FloatArray
+
+    @property
+    def error(self) -> FloatArray:
+        """Reference minus actual [m], ``(K, 2)`` (as `vlctrl.results.metrics`)."""
+        return self.reference - self.actual
+
+
+@dataclass(frozen=True)
+class TipMetrics:
+    """Tip error over the metric window, from /tip alone (same keys as metrics.json) [mm]."""
+
+    max_abs_error_mm: dict[str, float]
+    rms_error_mm: dict[str, float]
+    window_s: tuple[float, float]
+    samples_in_window: int
+
+
+@dataclass(frozen=True)
+class RunLog:
+    """What `read_log` found in a file.
+
+    Attributes:
+        path: The file.
+        channels: By topic, in the order they were registered.
+        metadata: Metadata records by name (str -> str maps).
+        attachments: ``(name, media type, size in bytes)`` of each attachment.
+        tip: The /tip channel as arrays (empty if there is none).
+        scenario: The run's scenario from the ``scenario`` record, or None.
+        truncated: The file ends before its footer.
+        problem: Why reading stopped early (empty if it did not).
+        scenario_problem: Why the scenario record could not be read, if it could not.
+    """
+
+    path: Path
+    channels: dict[str, ChannelSummary]
+    metadata: dict[str, dict[str, str]]
+    attachments: list[tuple[str, str, int]]
+    tip: TipSeries
+    scenario: Scenario | None
+    truncated: bool = False
+    problem: str = ""
+    scenario_problem: str = ""
+
+    @property
+    def messages(self) -> int:
+        """Messages read, on all channels."""
+        return sum(c.messages for c in self.channels.values())
+
+    @property
+    def span_ns(self) -> tuple[int, int] | None:
+        """First and last message log time [ns], or None if there is no message."""
+        starts = [c.start_ns for c in self.channels.values() if c.start_ns is not None]
+        ends = [c.end_ns for c in self.channels.values() if c.end_ns is not None]
+        return (min(starts), max(ends)) if starts else None
+
+    def metrics(self) -> TipMetrics | None:
+        """The tip-error metrics over the scenario's window, or None without a scenario."""
+        if self.scenario is None:
+            return None
+        return tip_metrics(self.tip, self.scenario.sim.resolved_window(), self.scenario.sim.dt)
+
+
+def tip_metrics(tip: TipSeries, window: tuple[float, float], dt: float) -> TipMetrics:
+    """Max-abs and RMS of the tip error per axis over ``window`` [s], in mm (NaN if empty).
+
+    ``dt`` is the control step [s]; it sets the tolerance on the window's ends
+    (`vlctrl.results.metrics.window_mask`), as in the run's own metrics.
+    """
+    mask = window_mask(tip.t, window, dt)
+    error = tip.error[mask]
+    if error.shape[0] == 0:
+        nan = math.nan
+        return TipMetrics({"x": nan, "y": nan}, {"x": nan, "y": nan}, window, 0)
+    max_abs = np.max(np.abs(error), axis=0) * 1e3
+    rms = np.sqrt(np.mean(error**2, axis=0)) * 1e3
+    return TipMetrics(
+        max_abs_error_mm={"x": float(max_abs[0]), "y": float(max_abs[1])},
+        rms_error_mm={"x": float(rms[0]), "y": float(rms[1])},
+        window_s=window,
+        samples_in_window=int(mask.sum()),
+    )
+
+
+# ---------------------------------------------------------------------------
+# Reading
+
+
+class _Collector:
+    """Accumulates what a pass over the file finds."""
+
+    def __init__(self) -> None:
+        self.schemas: dict[int, str] = {}
+        self.channels: dict[int, Channel] = {}
+        self.counts: dict[int, int] = {}
+        self.starts: dict[int, int] = {}
+        self.ends: dict[int, int] = {}
+        self.metadata: dict[str, dict[str, str]] = {}
+        self.attachments: list[tuple[str, str, int]] = []
+        self.tip_rows: list[tuple[float, int, float, float, float, float]] = []
+
+    def channel(self, channel: Channel, schema_name: str) -> None:
+        if channel.id not in self.channels:
+            self.channels[channel.id] = channel
+            self.schemas[channel.id] = schema_name
+            self.counts[channel.id] = 0
+
+    def message(self, message: Message) -> None:
+        cid = message.channel_id
+        self.counts[cid] = self.counts.get(cid, 0) + 1
+        self.starts[cid] = min(self.starts.get(cid, message.log_time), message.log_time)
+        self.ends[cid] = max(self.ends.get(cid, message.log_time), message.log_time)
+
+    def tip(self, log_time: int, tip: dict[str, Any]) -> None:
+        ref, act = tip["reference"]["position"], tip["actual"]["position"]
+        self.tip_rows.append(
+            (log_time * 1e-9, int(tip["step"]), ref["x"], ref["y"], act["x"], act["y"])
+        )
+
+    def tip_series(self) -> TipSeries:
+        rows = np.array(self.tip_rows, dtype=float).reshape(-1, 6)
+        order = np.argsort(rows[:, 0], kind="stable")
+        rows = rows[order]
+        return TipSeries(
+            t=rows[:, 0].copy(),
+            step=rows[:, 1].astype(np.int64),
+            reference=rows[:, 2:4].copy(),
+            actual=rows[:, 4:6].copy(),
+        )
+
+    def summaries(self) -> dict[str, ChannelSummary]:
+        return {
+            channel.topic: ChannelSummary(
+                topic=channel.topic,
+                schema=self.schemas[cid],
+                messages=self.counts.get(cid, 0),
+                start_ns=self.starts.get(cid),
+                end_ns=self.ends.get(cid),
+            )
+            for cid, channel in self.channels.items()
+        }
+
+
+def _read_indexed(stream: IO[bytes], found: _Collector) -> None:
+    """Read a complete file through its summary (raises if the footer or summary is bad)."""
+    reader = make_reader(stream, decoder_factories=[JsonDecoderFactory()])
+    summary = reader.get_summary()
+    if summary is None:
+        raise LogReadError("the file has no summary section")
+    for channel in summary.channels.values():
+        schema = summary.schemas.get(channel.schema_id)
+        found.channel(channel, schema.name if schema else "")
+    others = [c.topic for c in summary.channels.values() if c.topic != "/tip"]
+    if others:
+        for _schema, _channel, message in reader.iter_messages(others, log_time_order=False):
+            found.message(message)
+    for _schema, _channel, message, decoded in reader.iter_decoded_messages(topics=["/tip"]):
+        found.message(message)
+        found.tip(message.log_time, decoded)
+    for record in reader.iter_metadata():
+        found.metadata[record.name] = dict(record.metadata)
+    for attachment in reader.iter_attachments():
+        found.attachments.append((attachment.name, attachment.media_type, len(attachment.data)))
+
+
+def _read_stream(stream: IO[bytes], found: _Collector) -> str:
+    """Read records in file order as far as they go; return why it stopped ('' at the footer)."""
+    factory = JsonDecoderFactory()
+    schemas: dict[int, Schema] = {}
+    decoders: dict[int, Callable[[bytes], Any] | None] = {}
+    try:
+        for record in StreamReader(stream, record_size_limit=1 << 30).records:
+            if isinstance(record, Schema):
+                schemas[record.id] = record
+            elif isinstance(record, Channel):
+                schema = schemas.get(record.schema_id)
+                found.channel(record, schema.name if schema else "")
+                decoders[record.id] = (
+                    factory.decoder_for(record.message_encoding, schema)
+                    if record.topic == "/tip"
+                    else None
+                )
+            elif isinstance(record, Message):
+                found.message(record)
+                decode = decoders.get(record.channel_id)
+                if decode is not None:
+                    found.tip(record.log_time, decode(record.data))
+            elif isinstance(record, Metadata):
+                found.metadata[record.name] = dict(record.metadata)
+            elif isinstance(record, Attachment):
+                found.attachments.append((record.name, record.media_type, len(record.data)))
+            elif isinstance(record, Footer):
+                return ""
+    except Exception as exc:  # any failure to parse a damaged file ends the read, no more
+        return _describe(exc)
+    return "the file ends without a footer"
+
+
+def _describe(exc: Exception) -> str:
+    text = str(exc).strip()
+    name = type(exc).__name__
+    if name == "EndOfFile" or not text:
+        return "the file ends in the middle of a record"
+    return f"{name}: {text.splitlines()[0]}"
+
+
+def _open(path: Path) -> IO[bytes]:
+    if not path.exists():
+        raise LogReadError(f"{path} does not exist")
+    if path.is_dir():
+        raise LogReadError(f"{path} is a directory, not an MCAP file (try {path}/run.mcap)")
+    try:
+        stream = path.open("rb")
+    except OSError as exc:
+        raise LogReadError(f"cannot read {path}: {exc.strerror}") from None
+    head = stream.read(len(MCAP_MAGIC))
+    stream.seek(0)
+    if head != MCAP_MAGIC:
+        stream.close()
+        if not head:
+            raise LogReadError(f"{path} is empty, not an MCAP file")
+        if MCAP_MAGIC.startswith(head):
+            raise LogReadError(f"{path} is truncated inside its first 8 bytes: nothing to read")
+        raise LogReadError(f"{path} is not an MCAP file (it does not start with the MCAP magic)")
+    return stream
+
+
+def read_log(path: str | Path) -> RunLog:
+    """Read an MCAP run log written by `vlctrl.results.mcap.McapRecorder` (or any MCAP file).
+
+    A complete file is read through its index with the ``mcap`` reader; one
+    cut short is read record by record up to the cut, and comes back with
+    ``truncated`` set and ``problem`` saying where reading stopped.
+
+    Raises:
+        LogReadError: the file is missing, unreadable, or not MCAP at all.
+    """
+    path = Path(path)
+    with _open(path) as stream:
+        found = _Collector()
+        truncated, problem = False, ""
+        try:
+            _read_indexed(stream, found)
+        except Exception:  # no valid footer or summary: fall back to reading what is there
+            stream.seek(0)
+            found = _Collector()
+            problem = _read_stream(stream, found)
+            truncated = bool(problem)
+    scenario, scenario_problem = _scenario(found.metadata)
+    return RunLog(
+        path=path,
+        channels=found.summaries(),
+        metadata=found.metadata,
+        attachments=found.attachments,
+        tip=found.tip_series(),
+        scenario=scenario,
+        truncated=truncated,
+        problem=problem,
+        scenario_problem=scenario_problem,
+    )
+
+
+def _scenario(metadata: dict[str, dict[str, str]]) -> tuple[Scenario | None, str]:
+    record = metadata.get("scenario")
+    if record is None or "json" not in record:
+        return None, "" if record is None else "the scenario record has no 'json' key"
+    try:
+        return scenario_from_mapping(json.loads(record["json"]), source="log scenario"), ""
+    except (ValueError, ConfigError) as exc:
+        return None, f"the scenario record does not read back: {exc}"
+
+
+# ---------------------------------------------------------------------------
+# Report
+
+
+def _seconds(ns: int | None) -> str:
+    return "-" if ns is None else f"{ns * 1e-9:.4f}"
+
+
+def format_report(log: RunLog) -> str:
+    """What `vlctrl inspect` prints: a readable account of the log."""
+    lines = [f"{log.path}: {log.messages} messages on {len(log.channels)} channels"]
+    span = log.span_ns
+    if span is not None:
+        lines[0] += f", t = {span[0] * 1e-9:.4f} to {span[1] * 1e-9:.4f} s (simulation time)"
+    if log.truncated:
+        lines.append(f"  TRUNCATED: {log.problem}; what follows is what could be read")
+    status = log.metadata.get("status")
+    if status is not None:
+        text = f"  run status: {status.get('status', '?')}"
+        if status.get("reason"):
+            text += f" ({status['reason']})"
+        text += (
+            f"; {status.get('steps_completed', '?')} of {status.get('steps_planned', '?')} "
+            f"steps, run end t = {float(status.get('end_time_s', 'nan')):.4f} s"
+        )
+        lines.append(text)
+    elif not log.truncated:
+        lines.append("  run status: not recorded (not a vlctrl log?)")
+    else:
+        lines.append("  run status: not recorded (the file was cut before the run finished)")
+    versions = log.metadata.get("versions")
+    if versions:
+        lines.append("  versions: " + ", ".join(f"{k} {v}" for k, v in versions.items()))
+    log_info = log.metadata.get("log")
+    if log_info:
+        lines.append(
+            f"  log rate {float(log_info.get('rate_hz', 'nan')):g} Hz (every "
+            f"{log_info.get('stride_steps', '?')} control steps of {log_info.get('dt_s', '?')} s)"
+        )
+    lines.append("channels:")
+    width = max([len(c.topic) for c in log.channels.values()] + [5])
+    schema_width = max([len(c.schema) for c in log.channels.values()] + [6])
+    for c in log.channels.values():
+        lines.append(
+            f"  {c.topic:<{width}}  {c.schema:<{schema_width}}  {c.messages:>7} messages  "
+            f"t = {_seconds(c.start_ns)} to {_seconds(c.end_ns)} s"
+        )
+    for name, media_type, size in log.attachments:
+        lines.append(f"attachment: {name} ({media_type}, {size} bytes)")
+    lines.extend(_scenario_lines(log))
+    lines.extend(_metric_lines(log))
+    return "\n".join(lines)
+
+
+def _scenario_lines(log: RunLog) -> list[str]:
+    s = log.scenario
+    if s is None:
+        return [f"scenario: {log.scenario_problem or 'none recorded'}"]
+    from vlctrl.results.records import describe_scenario
+    from vlctrl.scenario.loading import scenario_to_mapping
+
+    lines = [f"scenario {s.name}: {describe_scenario(s)}"]
+    for section, values in scenario_to_mapping(s).items():
+        if isinstance(values, dict):
+            items = ", ".join(f"{key} = {json.dumps(value)}" for key, value in values.items())
+            lines.append(f"  [{section}] {items}")
+    return lines
+
+
+def _metric_lines(log: RunLog) -> list[str]:
+    metrics = log.metrics()
+    if metrics is None:
+        return ["tip error: no scenario, so no metric window"]
+    if "/tip" not in log.channels:
+        return ["tip error: the log has no /tip channel"]
+    start, end = metrics.window_s
+    head = f"tip error from /tip over [{start:g}, {end:g}] s ({metrics.samples_in_window} samples)"
+    if not metrics.samples_in_window:
+        return [f"{head}: no samples in the window"]
+    mx, rms = metrics.max_abs_error_mm, metrics.rms_error_mm
+    return [
+        f"{head}:",
+        f"  max |e| x {mx['x']:.4g} mm, y {mx['y']:.4g} mm; "
+        f"RMS x {rms['x']:.4g} mm, y {rms['y']:.4g} mm",
+    ]

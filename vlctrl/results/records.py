@@ -1,0 +1,66 @@
+"""One run's record, as written to metrics.json (and, one per run, to results.json)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from vlctrl.results.metrics import Metrics
+from vlctrl.scenario.specs import Scenario
+
+__all__ = ["describe_scenario", "run_record", "versions"]
+
+
+def versions() -> dict[str, str]:
+    """Versions of vlctrl and of the libraries that decide its numbers."""
+    from vlctrl import __version__
+
+    return {"vlctrl": __version__, "mujoco": mujoco.__version__, "numpy": np.__version__}
+
+
+def run_record(
+    scenario: Scenario,
+    metrics: Metrics,
+    *,
+    controller_parameters: dict[str, Any],
+    trajectory_parameters: dict[str, Any],
+) -> dict[str, Any]:
+    """One run's scenario summary and metrics as plain, JSON-writable values.
+
+    Units are in the key names: ``_s`` seconds, ``_mm`` millimetres, ``_nm``
+    newton-metres, ``_m`` metres.
+    """
+    gains = scenario.controller.gains
+    return {
+        "scenario": scenario.name,
+        "controller": scenario.controller.name,
+        "controller_parameters": controller_parameters,
+        "reduction": scenario.controller.reduction,
+        "split": scenario.controller.resolved_split(scenario.arm.links),
+        "trajectory": scenario.trajectory.name,
+        "trajectory_parameters": trajectory_parameters,
+        "links": scenario.arm.links,
+        "lengths_m": list(scenario.arm.lengths),
+        "plane": scenario.arm.plane,
+        "gains": {"kp": gains.kp, "ki": gains.ki, "name": gains.name},
+        "dt_s": scenario.sim.dt,
+        "substeps": scenario.sim.substeps,
+        "integrator": scenario.sim.integrator,
+        "duration_s": scenario.sim.duration,
+        **metrics.to_json(),
+        "versions": versions(),
+    }
+
+
+def describe_scenario(scenario: Scenario) -> str:
+    """One line saying what a scenario runs: controller, trajectory, arm, gains, duration, step."""
+    from vlctrl.scenario.gains import describe_gains
+
+    s, gains = scenario, scenario.controller.gains
+    return (
+        f"{s.controller.name} on {s.trajectory.name}, {s.arm.links} links ({s.arm.plane} plane), "
+        f"gains {gains.name} ({describe_gains(s.controller.name, gains)}), {s.sim.duration:g} s at "
+        f"dt={s.sim.dt:g} s ({s.sim.integrator})"
+    )

@@ -1,0 +1,362 @@
+"""What a run depends on, as frozen dataclasses that check themselves when they are built.
+
+These are the leaves of vlctrl's import graph: they import nothing of vlctrl
+but the errors and the paper's numbers. Every spec validates its own fields in
+``__post_init__`` and raises a one-line `ConfigError` naming the field, so a
+directly built ``ArmParams(plane="sideways")`` is refused exactly as the same
+value in a scenario file is. What needs the registries (is this controller or
+trajectory name known?) is checked one level up, by `vlctrl.scenario.loading`.
+
+Sequences are stored as tuples of floats, so a spec built from lists compares
+equal to one read back from its TOML.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+from vlctrl.errors import ConfigError
+from vlctrl.scenario import paper
+
+__all__ = [
+    "INTEGRATORS",
+    "PLANES",
+    "REDUCTIONS",
+    "ArmParams",
+    "ControllerSpec",
+    "Gains",
+    "Scenario",
+    "SimParams",
+    "TrajectorySpec",
+    "default_initial_angles",
+    "finite",
+    "is_finite_number",
+    "non_negative",
+    "positive",
+]
+
+PLANES = ("horizontal", "vertical")
+INTEGRATORS = ("euler", "implicitfast", "implicit", "rk4")
+REDUCTIONS = ("real-virtual", "virtual-virtual")
+
+
+def is_finite_number(value: Any) -> bool:
+    """Whether ``value`` is an int or float (not a bool) and finite."""
+    return not isinstance(value, bool) and isinstance(value, int | float) and math.isfinite(value)
+
+
+def _number(value: Any, what: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(f"{what} must be a number, got {value!r}")
+    try:
+        return float(value)
+    except OverflowError:  # an int too large for a float
+        raise ConfigError(f"{what} must be finite, got {value!r}") from None
+
+
+def positive(value: Any, what: str) -> float:
+    """``value`` as a float; ConfigError unless it is a positive, finite number."""
+    number = _number(value, what)
+    if not math.isfinite(number) or number <= 0:
+        raise ConfigError(f"{what} must be positive and finite, got {value!r}")
+    return number
+
+
+def non_negative(value: Any, what: str) -> float:
+    """``value`` as a float; ConfigError unless it is a finite number >= 0."""
+    number = _number(value, what)
+    if not math.isfinite(number) or number < 0:
+        raise ConfigError(f"{what} must be non-negative and finite, got {value!r}")
+    return number
+
+
+def finite(value: Any, what: str) -> float:
+    """``value`` as a float; ConfigError unless it is a finite number."""
+    number = _number(value, what)
+    if not math.isfinite(number):
+        raise ConfigError(f"{what} must be finite, got {value!r}")
+    return number
+
+
+def _floats(value: Any, what: str, check: Any) -> tuple[float, ...]:
+    if isinstance(value, str | bytes) or not isinstance(value, Sequence):
+        raise ConfigError(f"{what} must be a list of numbers, got {value!r}")
+    return tuple(check(v, f"{what}[{i}]") for i, v in enumerate(value))
+
+
+def _one_of(value: Any, choices: Sequence[str], what: str) -> str:
+    if not isinstance(value, str) or value not in choices:
+        raise ConfigError(f"{what} must be one of {', '.join(choices)}, got {value!r}")
+    return value
+
+
+def _name(value: Any, what: str) -> str:
+    if not isinstance(value, str) or not value.strip():
+        raise ConfigError(f"{what} must be a non-empty string, got {value!r}")
+    return value
+
+
+def _set(spec: object, name: str, value: Any) -> None:
+    object.__setattr__(spec, name, value)  # normalising a frozen dataclass in __post_init__
+
+
+def default_initial_angles(links: int) -> tuple[float, ...]:
+    """Initial joint angles [rad]: the paper's 0.69813 rad per joint for 3 links.
+
+    For N links the same total bend (3 x 0.69813 rad) is spread evenly over the
+    joints, so the arm starts as the same gentle arc whatever N is.
+    """
+    each = 3 * paper.INITIAL_JOINT_ANGLE / links
+    return tuple(each for _ in range(links))
+
+
+@dataclass(frozen=True)
+class ArmParams:
+    """A planar serial arm with N >= 2 hinge joints.
+
+    Attributes:
+        lengths: Link lengths [m], one per link.
+        masses: Link masses [kg], each concentrated at its link's midpoint;
+            empty means Table III's 0.01 kg for every link.
+        joint_inertia: Armature on every joint [kg*m^2] (Table III "joint inertia").
+        joint_damping: Viscous damping on every joint [N*m*s/rad] (Table III "joint resistance").
+        plane: ``"horizontal"`` (gravity along the hinge axes, no work) or
+            ``"vertical"`` (gravity along -y, in the plane of motion).
+        gravity: Magnitude of gravity [m/s^2].
+        initial_angles: Joint angles at t = 0 [rad]; empty means
+            `default_initial_angles` for the arm's link count.
+    """
+
+    lengths: tuple[float, ...] = (paper.LINK_LENGTH,) * 3
+    masses: tuple[float, ...] = ()
+    joint_inertia: float = paper.JOINT_INERTIA
+    joint_damping: float = paper.JOINT_RESISTANCE
+    plane: str = "horizontal"
+    gravity: float = paper.ACCELERATION_OF_GRAVITY
+    initial_angles: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        lengths = _floats(self.lengths, "lengths", positive)
+        links = len(lengths)
+        if links < 2:
+            raise ConfigError(f"links must be at least 2, got {links}")
+        _set(self, "lengths", lengths)
+        for key, check, default in (
+            ("masses", positive, (paper.LINK_MASS,) * links),
+            ("initial_angles", finite, default_initial_angles(links)),
+        ):
+            values = _floats(getattr(self, key), key, check) or default
+            if len(values) != links:
+                raise ConfigError(f"{key} has {len(values)} values but the arm has {links} links")
+            _set(self, key, values)
+        _set(self, "joint_inertia", positive(self.joint_inertia, "joint_inertia"))
+        _set(self, "joint_damping", non_negative(self.joint_damping, "joint_damping"))
+        _set(self, "plane", _one_of(self.plane, PLANES, "plane"))
+        _set(self, "gravity", non_negative(self.gravity, "gravity"))
+
+    @property
+    def links(self) -> int:
+        """Number of links N."""
+        return len(self.lengths)
+
+    @property
+    def rod_inertias(self) -> tuple[float, ...]:
+        """Rotational inertia of each link about its CG [kg*m^2]: a uniform thin rod, m*L^2/12."""
+        return tuple(
+            m * length**2 / 12.0 for m, length in zip(self.masses, self.lengths, strict=True)
+        )
+
+    @property
+    def gravity_vector(self) -> tuple[float, float, float]:
+        """Gravity in the model frame [m/s^2]: along -z (horizontal) or -y (vertical)."""
+        if self.plane == "vertical":
+            return (0.0, -self.gravity, 0.0)
+        return (0.0, 0.0, -self.gravity)
+
+
+@dataclass(frozen=True)
+class Gains:
+    """A controller's two main gains: for the tip-PI controllers, the PI on tip-velocity error.
+
+    Attributes:
+        kp: First main gain: Kp [N s/m] of the PI on tip-velocity error (Section IV,
+            Fig. 8) for the tip-PI controllers; see `vlctrl.scenario.gains.GAIN_SPACES`
+            for the others.
+        ki: Second main gain: Ki [N/m] for the tip-PI controllers.
+        name: ``"paper"`` for Table III, ``"tuned"``, or ``"custom"``.
+    """
+
+    kp: float = paper.KP
+    ki: float = paper.KI
+    name: str = "paper"
+
+    def __post_init__(self) -> None:
+        _set(self, "kp", non_negative(self.kp, "gains.kp"))
+        _set(self, "ki", non_negative(self.ki, "gains.ki"))
+        _set(self, "name", _name(self.name, "gains.name"))
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """Which controller, and its settings.
+
+    Attributes:
+        name: A name from the controller registry (`vlctrl.control.registry`);
+            whether it is registered is checked when the scenario is loaded.
+        gains: The controller's two main gains.
+        reduction: ``"real-virtual"`` (one real + one virtual link, the paper's)
+            or ``"virtual-virtual"`` (two virtual links).
+        split: How many real links form the first of the two links; ``None``
+            means 1 for real-virtual and ceil(N/2) for virtual-virtual.
+        options: Controller-specific extra settings (plain values).
+    """
+
+    name: str = "virtual-link"
+    gains: Gains = field(default_factory=Gains)
+    reduction: str = "real-virtual"
+    split: int | None = None
+    options: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        _name(self.name, "controller name")
+        if not isinstance(self.gains, Gains):
+            raise ConfigError(f"gains must be a Gains, got {self.gains!r}")
+        _one_of(self.reduction, REDUCTIONS, "reduction")
+        split = self.split
+        if split is not None:
+            if isinstance(split, bool) or not isinstance(split, int) or split < 1:
+                raise ConfigError(f"split must be a positive integer, got {split!r}")
+            if self.reduction == "real-virtual" and split != 1:
+                raise ConfigError(f"split must be 1 for the real-virtual reduction, got {split}")
+        if not isinstance(self.options, Mapping):
+            raise ConfigError(f"options must be a table, got {self.options!r}")
+        _set(self, "options", dict(self.options))
+
+    def resolved_split(self, links: int) -> int:
+        """The split actually used for an arm of ``links`` links."""
+        if self.split is not None:
+            return self.split
+        if self.reduction == "real-virtual":
+            return 1
+        return math.ceil(links / 2)
+
+
+@dataclass(frozen=True)
+class TrajectorySpec:
+    """A reference tip trajectory by registry name and parameters.
+
+    Attributes:
+        name: ``circle``, ``eight``, ``knot`` or ``csv`` (checked against the
+            registry when the scenario is loaded).
+        params: Parameters of that trajectory (see `vlctrl.references`);
+            missing ones take the documented defaults.
+    """
+
+    name: str = "circle"
+    params: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        _name(self.name, "trajectory name")
+        if not isinstance(self.params, Mapping):
+            raise ConfigError(f"params must be a table, got {self.params!r}")
+        _set(self, "params", dict(self.params))
+
+
+@dataclass(frozen=True)
+class SimParams:
+    """How the closed loop is stepped and scored.
+
+    Attributes:
+        dt: Control step [s]: the controller runs, and the run is recorded, every dt.
+        duration: Length of the run [s].
+        integrator: MuJoCo integrator name.
+        window: Metric window [start, end] [s]; ``None`` for the end means the end of the run.
+        substeps: MuJoCo steps per control step; the physics step is dt/substeps.
+    """
+
+    dt: float = 1e-4
+    duration: float = 5.0
+    integrator: str = "rk4"
+    window: tuple[float, float | None] = (1.0, None)
+    substeps: int = 1
+
+    def __post_init__(self) -> None:
+        dt = positive(self.dt, "dt")
+        duration = positive(self.duration, "duration")
+        if dt > duration:
+            raise ConfigError(f"dt ({dt} s) is longer than the duration ({duration} s)")
+        _one_of(self.integrator, INTEGRATORS, "integrator")
+        window = self.window
+        if isinstance(window, str) or not isinstance(window, Sequence) or len(window) != 2:
+            raise ConfigError(f"window must be (start, end or None) in seconds, got {window!r}")
+        start = non_negative(window[0], "window start")
+        end = None if window[1] is None else positive(window[1], "window end")
+        end_value = duration if end is None else end
+        if end_value > duration + 1e-12:
+            raise ConfigError(
+                f"window end {end_value} s is after the end of the run ({duration} s)"
+            )
+        if start >= end_value:
+            raise ConfigError(
+                f"window start {start} s is not before its end {end_value} s "
+                f"(the run lasts {duration} s; set the window, e.g. --window 0.5)"
+            )
+        substeps = self.substeps
+        if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+            raise ConfigError(f"substeps must be a positive integer, got {substeps!r}")
+        _set(self, "dt", dt)
+        _set(self, "duration", duration)
+        _set(self, "window", (start, end))
+
+    @property
+    def steps(self) -> int:
+        """Number of control steps in the run."""
+        return round(self.duration / self.dt)
+
+    @property
+    def physics_dt(self) -> float:
+        """MuJoCo's timestep [s]."""
+        return self.dt / self.substeps
+
+    def resolved_window(self) -> tuple[float, float]:
+        """The metric window with its end filled in [s]."""
+        start, end = self.window
+        return start, self.duration if end is None else end
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything one closed-loop run depends on.
+
+    Checks what no single part can: that the controller's split fits the arm.
+    """
+
+    arm: ArmParams = field(default_factory=ArmParams)
+    trajectory: TrajectorySpec = field(default_factory=TrajectorySpec)
+    controller: ControllerSpec = field(default_factory=ControllerSpec)
+    sim: SimParams = field(default_factory=SimParams)
+    name: str = "run"
+
+    def __post_init__(self) -> None:
+        for key, kind in (
+            ("arm", ArmParams),
+            ("trajectory", TrajectorySpec),
+            ("controller", ControllerSpec),
+            ("sim", SimParams),
+        ):
+            if not isinstance(getattr(self, key), kind):
+                raise ConfigError(f"{key} must be a {kind.__name__}, got {getattr(self, key)!r}")
+        _name(self.name, "name")
+        links = self.arm.links
+        split = self.controller.split
+        if split is not None and not split <= links - 1:
+            raise ConfigError(f"split must be an integer in 1..{links - 1}, got {split!r}")
+        if split is None and self.controller.reduction == "virtual-virtual" and links < 3:
+            raise ConfigError("the virtual-virtual reduction needs at least 3 links")
+
+    def with_gains(self, gains: Gains) -> Scenario:
+        """The same scenario with other gains."""
+        return replace(self, controller=replace(self.controller, gains=gains))

@@ -24,7 +24,7 @@ dt = 1e-4 s, the default RK4 integrator unless a row says otherwise):
   the compiled loop (``closed loop`` above);
 - ``controller``: the virtual-link law's own cost per step for N = 3, 5, 10,
   20, 50 links, the compiled kernel (`vlctrl.control.kernels.tip_pi_law`, called in
-  a numba loop) and the numpy law (`VirtualLinkController.torques` for one
+  a numba loop) and the numpy law (`TipPIController.torques` for one
   arm);
 - ``bond-graph reference``: `vlctrl.bondgraph_ref.simulate_reference`'s wall
   time for 2 s of the arm, both formulations.
@@ -57,8 +57,8 @@ import numba
 import numpy as np
 
 from vlctrl.arm.model import reset_to_initial
-from vlctrl.control.kernels import VIRTUAL_LINK_MAP, tip_pi_law
-from vlctrl.controller import VirtualLinkController, tip_pi_compiled_law
+from vlctrl.control.kernels import tip_pi_law
+from vlctrl.control.tip_pi import TipPIController
 from vlctrl.results.outputs import atomic_write_json
 from vlctrl.results.records import versions
 from vlctrl.scenario.loading import scenario_from_mapping
@@ -257,10 +257,12 @@ def controller_costs(links: int, repeats: int) -> tuple[float, float]:
     """(compiled kernel, numpy law) cost of one virtual-link step for ``links`` links [us]."""
     prepared = prepare(scenario(0.01, links=links))
     controller = prepared.controller
-    assert isinstance(controller, VirtualLinkController)
+    assert isinstance(controller, TipPIController)
     rng = np.random.default_rng(links)
     q, qd = rng.uniform(-0.5, 0.5, links), rng.normal(size=links)
-    law = tip_pi_compiled_law(VIRTUAL_LINK_MAP, controller.lengths, controller.pi, np.zeros(2))
+    controller.reset(q, qd)
+    law = controller.compiled()
+    assert law is not None
     tau, diag, v_ref = np.zeros(links), np.zeros(law.diagnostics_size), np.array([0.1, 0.0])
     calls = 100_000
     _law_loop(law.params, law.state, v_ref, q, qd, tau, diag, 1)

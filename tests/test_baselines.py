@@ -13,15 +13,14 @@ from helpers import short_scenario
 
 from vlctrl.arm.kinematics import tip_jacobian
 from vlctrl.control.baselines.common import (
-    Posture,
-    damped_inverse,
-    null_space_posture_torque,
     reference_acceleration,
     tip_acceleration_bias,
 )
 from vlctrl.control.baselines.mink_ik import mink_available
+from vlctrl.control.null_space import Posture, damped_inverse, null_space_posture_torque
 from vlctrl.control.registry import controller_names
-from vlctrl.controller import VirtualLinkController
+from vlctrl.control.tip_pi import TipPIController
+from vlctrl.controller import VirtualLinkMap
 from vlctrl.errors import ConfigError
 from vlctrl.references.trajectories import CsvTrajectory, make_trajectory
 from vlctrl.scenario.gains import GAIN_SPACES, TUNED_GAINS, named_gains
@@ -202,7 +201,8 @@ def test_virtual_link_posture_is_the_papers_law_plus_a_null_space_term() -> None
     scenario = short_scenario(controller={"name": "virtual-link-posture"})
     prepared = prepare(scenario)
     paper_law = prepare(short_scenario()).controller
-    assert isinstance(paper_law, VirtualLinkController)
+    assert isinstance(paper_law, TipPIController)
+    assert isinstance(paper_law.torque_map, VirtualLinkMap) and paper_law.posture is None
     rng = np.random.default_rng(6)
     q, qd = rng.uniform(-1, 1, 3), rng.normal(size=3)
     prepared.controller.reset(q, qd)

@@ -106,6 +106,28 @@ def test_batched_metrics_equal_one_by_one_runs(controller: str) -> None:
         _assert_same(run.metrics, run_scenario(scenario).metrics)
 
 
+class _WithoutCompiledLaw(Controller):
+    """A controller's numpy law alone: what a controller without a compiled twin offers."""
+
+    name: ClassVar[str] = "numpy-only"
+
+    def __init__(self, inner: Controller) -> None:
+        self.inner = inner
+
+    def reset(self, q: np.ndarray, qd: np.ndarray) -> None:
+        self.inner.reset(q, qd)
+
+    def torques(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        return self.inner.torques(t, q, qd)
+
+
+def _single_metrics(p: Prepared) -> Metrics:
+    recording = run_closed_loop(p.model, p.controller, p.scenario.sim.steps, reference=p.reference)
+    return compute_metrics(
+        recording, p.scenario.arm.lengths, p.reference, p.scenario.sim.resolved_window()
+    )
+
+
 def test_arms_without_a_compiled_law_share_a_unit_with_arms_that_have_one() -> None:
     spec: dict[str, Any] = {"name": "jacobian-transpose", "gains": STIFF}
     posture = {**spec, "options": {"posture_stiffness": 1.0, "posture_damping": 0.06}}
@@ -115,13 +137,19 @@ def test_arms_without_a_compiled_law_share_a_unit_with_arms_that_have_one() -> N
         short_scenario(name="posture", sim=short, controller=posture),
         short_scenario(name="knot", sim=short, trajectory={"name": "knot"}, controller=spec),
     ]
-    prepared = [prepare(s) for s in scenarios]
-    assert [p.controller.compiled() is None for p in prepared] == [False, True, False]
-    runs = run_batch(prepared)
+
+    def prepared() -> list[Prepared]:
+        out = [prepare(s) for s in scenarios]
+        out[1] = dataclasses.replace(out[1], controller=_WithoutCompiledLaw(out[1].controller))
+        return out
+
+    assert [p.controller.compiled() is None for p in prepared()] == [False, True, False]
+    runs = run_batch(prepared())
     assert [r.prepared.scenario.name for r in runs] == ["plain", "posture", "knot"]
-    for scenario, run in zip(scenarios, runs, strict=True):
+    assert [r.loop for r in runs] == ["compiled", "python", "compiled"]
+    for single, run in zip(prepared(), runs, strict=True):
         assert run.mode == "batched"
-        _assert_same(run.metrics, run_scenario(scenario).metrics)
+        _assert_same(run.metrics, _single_metrics(single))
 
 
 def test_shards_on_threads_give_the_same_numbers_as_one_shard() -> None:

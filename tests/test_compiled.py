@@ -1,17 +1,39 @@
-"""The compiled law and loop against the readable numpy ones."""
+"""The compiled law and loop against the readable numpy ones.
+
+Every comparison first asserts that the compiled path ran (a recording's
+``loop``), so that a switched-off compiled loop (VLCTRL_NO_COMPILED=1, or a
+controller that stops offering its law) fails here instead of comparing the
+Python loop with itself.
+"""
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 import pytest
 from helpers import short_scenario
 
 from vlctrl.arm.kinematics import tip_jacobian, tip_velocity
-from vlctrl.control.kernels import JACOBIAN_TRANSPOSE_MAP, VIRTUAL_LINK_MAP, tip_pi_law
+from vlctrl.control.kernels import tip_pi_law
+from vlctrl.control.null_space import Posture, null_space_posture_torque
 from vlctrl.control.pi import DiscretePI
-from vlctrl.controller import VirtualLinkController, tip_pi_compiled_law, virtual_link_torques
-from vlctrl.sim.loop import run_closed_loop
+from vlctrl.control.tip_pi import JacobianTransposeMap, TipPIController, TorqueMap
+from vlctrl.controller import VirtualLinkMap, virtual_link_torques
+from vlctrl.references.trajectories import make_trajectory
+from vlctrl.sim.batch import run_batch
+from vlctrl.sim.loop import compiled_loop_enabled, run_closed_loop
 from vlctrl.sim.runner import prepare
+
+
+def test_the_compiled_loop_is_available_here() -> None:
+    # Every comparison below needs it; VLCTRL_NO_COMPILED=1 (or no libmujoco) fails them all.
+    assert compiled_loop_enabled()
+
+
+def _maps(lengths: np.ndarray) -> list[TorqueMap]:
+    maps: list[TorqueMap] = [VirtualLinkMap(lengths, k) for k in range(1, lengths.shape[0])]
+    return [*maps, JacobianTransposeMap(lengths)]
 
 
 @pytest.mark.parametrize("seed", range(25))
@@ -20,36 +42,57 @@ def test_kernel_torques_equal_the_numpy_law(seed: int) -> None:
     n = int(rng.integers(2, 21))
     lengths = rng.uniform(0.005, 0.08, n)
     q, qd = rng.uniform(-np.pi, np.pi, n), rng.normal(size=n)
-    v_ref, integral = rng.normal(size=2) * 0.1, rng.normal(size=2) * 1e-3
+    integral = rng.normal(size=2) * 1e-3
+    reference = make_trajectory("circle", {}, np.zeros(2))
+    t = float(rng.uniform(0, 1))
+    v_ref = reference.velocity(t)
     pi = DiscretePI.from_gains(float(rng.uniform(0.1, 500)), float(rng.uniform(0, 1e5)), 1e-4)
-    force = pi.output(v_ref - tip_velocity(lengths, q, qd), integral)
-    for split in range(1, n):
-        for torque_map in (VIRTUAL_LINK_MAP, JACOBIAN_TRANSPOSE_MAP):
-            law = tip_pi_compiled_law(torque_map, lengths, pi, integral, split)
+    error = v_ref - tip_velocity(lengths, q, qd)
+    force = pi.output(error, integral)
+    posture = Posture(float(rng.uniform(0, 2)), float(rng.uniform(0, 0.1)), rng.normal(size=n))
+    for torque_map in _maps(lengths):
+        for with_posture in (False, True):
+            controller = TipPIController(
+                "test", torque_map, reference, pi, posture if with_posture else None
+            )
+            controller.reset(q, qd)
+            controller._integral = integral.copy()
+            expected = controller.torques(t, q, qd)
+            law = controller.compiled()
+            assert law is not None
+            law.state[:2] = integral
             tau, diag = np.zeros(n), np.zeros(law.diagnostics_size)
             tip_pi_law(law.params, law.state, v_ref, q, qd, tau, diag)
-            expected = (
-                virtual_link_torques(lengths, q, force, split)
-                if torque_map == VIRTUAL_LINK_MAP
+            scale = np.max(np.abs(expected)) + 1e-300
+            np.testing.assert_allclose(tau, expected, rtol=1e-9, atol=1e-12 * scale)
+            np.testing.assert_allclose(diag[:2], force, rtol=1e-12)
+            np.testing.assert_allclose(law.state[:2], integral + pi.dt * error, rtol=1e-12)
+            np.testing.assert_allclose(law.state[2:4], error, rtol=1e-12)
+            # the numpy law's parts, written independently of the controller class
+            by_hand = (
+                virtual_link_torques(lengths, q, force, torque_map.split)
+                if isinstance(torque_map, VirtualLinkMap)
                 else tip_jacobian(lengths, q).T @ force
             )
-            np.testing.assert_allclose(tau, expected, rtol=1e-10, atol=1e-14)
-            np.testing.assert_allclose(diag[:2], force, rtol=1e-12)
-            np.testing.assert_allclose(
-                law.state[:2], integral + pi.dt * (v_ref - tip_velocity(lengths, q, qd))
-            )
+            if with_posture:
+                by_hand = by_hand + null_space_posture_torque(
+                    tip_jacobian(lengths, q), q, qd, posture
+                )
+            np.testing.assert_allclose(tau, by_hand, rtol=1e-9, atol=1e-12 * scale)
 
 
-@pytest.mark.parametrize(
-    "overrides",
-    [
-        {},
-        {
-            "arm": {"links": 5, "lengths": [0.05, 0.04, 0.03, 0.03, 0.02], "plane": "vertical"},
-            "controller": {"reduction": "virtual-virtual", "gains": "tuned"},
-        },
-    ],
-)
+CASES: list[dict[str, Any]] = [
+    {},
+    {
+        "arm": {"links": 5, "lengths": [0.05, 0.04, 0.03, 0.03, 0.02], "plane": "vertical"},
+        "controller": {"reduction": "virtual-virtual", "gains": "tuned"},
+    },
+    {"controller": {"name": "jacobian-transpose", "gains": "tuned"}},
+    {"controller": {"name": "virtual-link-posture", "gains": "tuned"}},
+]
+
+
+@pytest.mark.parametrize("overrides", CASES, ids=["paper", "five-vv", "jt", "posture"])
 def test_compiled_loop_runs_the_same_numbers_as_the_python_loop(overrides: dict) -> None:
     scenario = short_scenario(**overrides)
     prepared = prepare(scenario)
@@ -58,7 +101,13 @@ def test_compiled_loop_runs_the_same_numbers_as_the_python_loop(overrides: dict)
     slow = run_closed_loop(
         prepared.model, prepared.controller, steps, reference=prepared.reference, compiled=False
     )
-    assert isinstance(prepared.controller, VirtualLinkController)
+    assert (fast.loop, slow.loop) == ("compiled", "python")
     assert fast.steps == slow.steps == steps
     np.testing.assert_allclose(fast.q, slow.q, rtol=0, atol=1e-12)
     np.testing.assert_allclose(fast.tau, slow.tau, rtol=1e-9, atol=1e-15)
+
+
+def test_batches_of_tip_pi_controllers_run_compiled() -> None:
+    prepared = [prepare(short_scenario(**CASES[3])) for _ in range(2)]
+    assert {run.loop for run in run_batch(prepared)} == {"compiled"}
+    assert {run.loop for run in run_batch(prepared, compiled=False)} == {"python"}

@@ -22,21 +22,21 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from vlctrl.arm.kinematics import joint_positions, tip_velocity
-from vlctrl.control.base import CompiledLaw, Controller
-from vlctrl.control.kernels import TIP_PI_DIAGNOSTICS, VIRTUAL_LINK_MAP, tip_pi_scratch_size
-from vlctrl.control.pi import DiscretePI
+from vlctrl.arm.kinematics import joint_positions
+from vlctrl.control.base import ControllerContext
+from vlctrl.control.options import check_options
+from vlctrl.control.pi import tip_pi_for
+from vlctrl.control.tip_pi import VIRTUAL_LINK_KERNEL, TipPIController, TorqueMap
 from vlctrl.errors import ConfigError
-from vlctrl.references.trajectories import Trajectory
 
 __all__ = [
-    "Controller",
     "VirtualArm",
-    "VirtualLinkController",
+    "VirtualLinkMap",
     "fold_links",
     "reduce_chain",
     "virtual_angle_jacobian",
     "virtual_jacobian",
+    "virtual_link",
     "virtual_link_torques",
 ]
 
@@ -126,6 +126,10 @@ def reduce_chain(lengths: ArrayLike, q: ArrayLike, split: int = 1) -> VirtualArm
     q_ = np.asarray(q, dtype=float)
     if lengths_.ndim != 1 or q_.shape != lengths_.shape:
         raise ConfigError(f"lengths and q must both be (N,), got {lengths_.shape} and {q_.shape}")
+    if not np.all(np.isfinite(lengths_) & (lengths_ > 0)):
+        raise ConfigError(f"lengths must be positive and finite, got {lengths_.tolist()}")
+    if not np.all(np.isfinite(q_)):
+        raise ConfigError(f"joint angles must be finite, got {q_.tolist()}")
     _check_split(lengths_.shape[0], split)
     virtual_lengths, virtual_angles = _reduce_arrays(lengths_, q_, split)
     return VirtualArm(
@@ -239,89 +243,58 @@ def virtual_link_torques(
 
 
 # ---------------------------------------------------------------------------
-# The controller interface and the paper's controller
+# The paper's controller: the tip PI of Fig. 8 with the virtual-link map
 
 
-class _LastStep(NamedTuple):  # a NamedTuple: made every step, and cheaper than a dataclass
-    q: FloatArray
-    force: FloatArray
-    integral: FloatArray
+class VirtualLinkMap(TorqueMap):
+    r"""The paper's torque map, tau = S^T J_v^T F, through the virtual 2-link arm.
 
-
-class VirtualLinkController(Controller):
-    r"""The paper's controller: PI on tip-velocity error, mapped by the virtual 2-link arm.
-
-    Fig. 8 and Section IV: e = v_ref - v_tip, F = Kp e + Ki \int e dt (the
-    discrete PI of `vlctrl.control.pi`), tau = S^T J_v^T F (`virtual_link_torques`).
+    J_v is the virtual arm's Jacobian (the moduli mu13-mu16 of eq. 18,
+    `virtual_jacobian`) and S the chain rule of the virtual joint angles
+    (`virtual_angle_jacobian`), each virtual link's length held constant as
+    in eq. (17). Its compiled twin is `vlctrl.control.kernels.virtual_link_map`.
 
     Args:
         lengths: Real link lengths [m], ``(N,)``.
-        reference: The tip reference; its velocity is what the PI tracks.
-        pi: The discretised PI (gains and control step).
-        split: See `reduce_chain`.
+        split: Real links in the first of the two links (see `reduce_chain`).
     """
 
     name: ClassVar[str] = "virtual-link"
+    kernel: ClassVar[int] = VIRTUAL_LINK_KERNEL
+    diagnostic_sizes: ClassVar[tuple[tuple[str, int], ...]] = (
+        ("virtual_lengths", 2),
+        ("virtual_angles", 2),
+    )
 
-    def __init__(
-        self, lengths: ArrayLike, reference: Trajectory, pi: DiscretePI, split: int = 1
-    ) -> None:
-        self.lengths = np.asarray(lengths, dtype=float)
+    def __init__(self, lengths: ArrayLike, split: int = 1) -> None:
+        super().__init__(lengths)
         _check_split(self.lengths.shape[0], split)
-        self.reference = reference
-        self.pi = pi
-        self.split = split
-        self._integral = np.zeros(2)
-        self._last: _LastStep | None = None
+        self._split = split
 
-    def reset(self, q: FloatArray, qd: FloatArray) -> None:
-        self._integral = np.zeros((*np.shape(q)[:-1], 2))
-        self._last = None
+    @property
+    def split(self) -> int:
+        return self._split
 
-    def tip_force(self, t: float, q: FloatArray, qd: FloatArray) -> FloatArray:
-        """Advance the PI one step and return its output F [N], ``(..., 2)``."""
-        tip_velocity_error = self.reference.velocity(t) - tip_velocity(self.lengths, q, qd)
-        force = self.pi.output(tip_velocity_error, self._integral)
-        self._last = _LastStep(q=np.array(q, dtype=float), force=force, integral=self._integral)
-        self._integral = self._integral + self.pi.dt * tip_velocity_error
-        return force
+    def torques(self, q: ArrayLike, force: ArrayLike) -> FloatArray:
+        return virtual_link_torques(self.lengths, q, force, self._split)
 
-    def torques(self, t: float, q: FloatArray, qd: FloatArray) -> FloatArray:
-        force = self.tip_force(t, q, qd)
-        return virtual_link_torques(self.lengths, q, force, self.split)
-
-    def diagnostics(self) -> dict[str, FloatArray]:
-        if self._last is None:
-            return {}
-        virtual_lengths, virtual_angles = _reduce_arrays(self.lengths, self._last.q, self.split)
-        return {
-            "force": self._last.force,
-            "integral": self._last.integral,
-            "virtual_lengths": virtual_lengths,
-            "virtual_angles": virtual_angles,
-        }
+    def diagnostics(self, q: ArrayLike) -> dict[str, FloatArray]:
+        """The virtual arm by the paper's fold (eqs. 7-15): its two lengths [m] and angles [rad]."""
+        virtual_lengths, virtual_angles = _reduce_arrays(
+            self.lengths, np.asarray(q, dtype=float), self._split
+        )
+        return {"virtual_lengths": virtual_lengths, "virtual_angles": virtual_angles}
 
     def parameters(self) -> dict[str, Any]:
-        return {
-            "kp": self.pi.kp,
-            "ki": self.pi.ki,
-            "split": self.split,
-            "pi_discretisation": "tustin",
-        }
-
-    def compiled(self) -> CompiledLaw | None:
-        if self._integral.shape != (2,):
-            return None  # batches run the numpy law
-        return tip_pi_compiled_law(
-            VIRTUAL_LINK_MAP, self.lengths, self.pi, self._integral, self.split
-        )
+        return {"split": self._split}
 
 
-def tip_pi_compiled_law(
-    torque_map: float, lengths: FloatArray, pi: DiscretePI, integral: FloatArray, split: int = 1
-) -> CompiledLaw:
-    """The arrays `vlctrl.control.kernels.tip_pi_law` runs for a tip-PI controller of one arm."""
-    params = np.concatenate([[torque_map, split, pi.direct, pi.integral_gain, pi.dt], lengths])
-    state = np.zeros(tip_pi_scratch_size(lengths.shape[0]))
-    state[:2] = integral
-    return CompiledLaw(params=params, state=state, diagnostics=TIP_PI_DIAGNOSTICS)
+def virtual_link(context: ControllerContext) -> TipPIController:
+    """The paper's controller, registered as ``virtual-link``: Fig. 8's PI, `VirtualLinkMap`."""
+    check_options(context.spec.options, {}, "virtual-link")
+    torque_map = VirtualLinkMap(
+        context.arm.lengths, split=context.spec.resolved_split(context.arm.links)
+    )
+    return TipPIController(
+        "virtual-link", torque_map, context.reference, tip_pi_for(context.spec, context.dt)
+    )

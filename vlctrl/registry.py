@@ -1,19 +1,40 @@
-"""Name -> factory registries, filled where each controller or trajectory is defined.
+"""Name -> factory registries: what the CLI, the benchmark and the docs list and build from.
 
-The CLI, the benchmark and the docs list controllers and trajectories from
-these, so adding one is writing it and decorating it, nothing else.
+A factory is registered either as an object (the decorator `Registry.register`,
+or `Registry.add`) or by where it lives, ``"package.module:attribute"``
+(`Registry.add_lazy`), in which case its module is imported only when the
+factory is first asked for: listing names and summaries imports nothing.
 """
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable, Iterator
-from typing import Generic, TypeVar
+from typing import Generic, TypeVar, cast
 
 from vlctrl.errors import ConfigError
 
-__all__ = ["Registry"]
+__all__ = ["Registry", "load_object"]
 
 F = TypeVar("F", bound=Callable[..., object])
+
+
+def load_object(path: str) -> object:
+    """The object at ``"package.module:attribute"`` (ConfigError naming what is missing)."""
+    module_name, sep, attribute = path.partition(":")
+    if not sep or not module_name or not attribute:
+        raise ConfigError(f"{path!r} is not of the form MODULE:NAME")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise ConfigError(f"cannot import module {module_name!r}: {exc}") from None
+    target: object = module
+    for part in attribute.split("."):
+        try:
+            target = getattr(target, part)
+        except AttributeError:
+            raise ConfigError(f"module {module_name!r} has no attribute {attribute!r}") from None
+    return target
 
 
 class Registry(Generic[F]):
@@ -25,17 +46,25 @@ class Registry(Generic[F]):
 
     def __init__(self, kind: str) -> None:
         self.kind = kind
-        self._factories: dict[str, F] = {}
+        self._factories: dict[str, F | str] = {}
         self._summaries: dict[str, str] = {}
+
+    def add(self, name: str, factory: F | str, summary: str) -> None:
+        """Register ``factory`` (or its ``"module:attribute"`` path) as ``name``."""
+        if name in self._factories:
+            raise ConfigError(f"{self.kind} {name!r} is registered twice")
+        self._factories[name] = factory
+        self._summaries[name] = summary
+
+    def add_lazy(self, name: str, path: str, summary: str) -> None:
+        """Register the factory at ``"module:attribute"``, imported when first asked for."""
+        self.add(name, path, summary)
 
     def register(self, name: str, summary: str) -> Callable[[F], F]:
         """Decorator registering ``factory`` under ``name`` with a one-line summary."""
 
         def decorate(factory: F) -> F:
-            if name in self._factories:
-                raise ValueError(f"{self.kind} {name!r} is registered twice")
-            self._factories[name] = factory
-            self._summaries[name] = summary
+            self.add(name, factory, summary)
             return factory
 
         return decorate
@@ -43,11 +72,18 @@ class Registry(Generic[F]):
     def get(self, name: str) -> F:
         """The factory registered as ``name``; ConfigError listing the valid names if none."""
         try:
-            return self._factories[name]
+            factory = self._factories[name]
         except KeyError:
             raise ConfigError(
                 f"unknown {self.kind} {name!r} (valid: {', '.join(self._factories)})"
             ) from None
+        if isinstance(factory, str):
+            loaded = load_object(factory)
+            if not callable(loaded):
+                raise ConfigError(f"{self.kind} {name!r}: {factory} is not callable")
+            factory = cast(F, loaded)
+            self._factories[name] = factory
+        return factory
 
     def summary(self, name: str) -> str:
         """The one-line description given at registration."""

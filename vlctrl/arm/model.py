@@ -20,6 +20,7 @@ from vlctrl.scenario.specs import ArmParams, SimParams
 
 __all__ = [
     "MJCF_INTEGRATORS",
+    "MJ_MAXVAL",
     "build_model",
     "compile_mjcf",
     "models_dir",
@@ -27,6 +28,8 @@ __all__ = [
     "reset_to_initial",
     "warning_counts",
 ]
+
+MJ_MAXVAL = 1e10  # MuJoCo's mjMAXVAL: a state or ctrl beyond it (or NaN) makes mj_step warn
 
 MJCF_INTEGRATORS = {
     "euler": "Euler",

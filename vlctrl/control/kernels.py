@@ -1,15 +1,27 @@
-"""Scalar, numba-compiled twins of the tip-PI control laws, for the compiled loop.
+"""Scalar, numba-compiled twins of the tip-PI law, for the compiled loops.
 
-`vlctrl.controller` holds the readable, batched numpy laws; these are the same
-equations written out for one arm so that `vlctrl.sim.compiled` can run them
-between MuJoCo steps without returning to Python. tests/test_compiled.py
-holds each to its numpy twin on random states.
+`vlctrl.control.tip_pi.TipPIController` with its `TorqueMap` is the readable,
+batched numpy law; this module writes the same equations out for one arm, so
+that the compiled loops (`vlctrl.sim.compiled`) can run them between MuJoCo
+steps without returning to Python. tests/test_compiled.py holds each to its
+numpy twin on random states, and the loops' recordings say which one ran.
 
-One law covers the controllers that share the paper's PI on tip-velocity
-error and differ only in how the tip effort F becomes joint torques:
+One law, `tip_pi_law`, serves every tip-PI controller: the PI on the
+tip-velocity error (Fig. 8), then the map's kernel (`virtual_link_map`, eq. 18
+and the chain rule; `jacobian_transpose_map`, eq. 6), then the optional
+null-space posture term (`null_space_posture`). Its constants are packed by
+`vlctrl.control.tip_pi.tip_pi_compiled_law` from the controller's own objects.
 
-- ``VIRTUAL_LINK_MAP``: tau = S^T J_v^T F through the virtual 2-link arm (eq. 18);
-- ``JACOBIAN_TRANSPOSE_MAP``: tau = J^T F through the real arm's Jacobian (eq. 6).
+Layouts (float64 arrays):
+
+- params: ``[kernel, split, d, g, step, Kn, Dn, L_1..L_N, q0_1..q0_N]``: the map's
+  kernel id (`vlctrl.control.tip_pi`), its split, the PI's direct and integral
+  gains and its integral step (`vlctrl.control.pi`), the posture stiffness and
+  damping, the link lengths and the posture target;
+- state: ``[x_x, x_y, e_x, e_y, px_0..px_N, py_0..py_N]``: the PI's integral
+  state [m], the last tip-velocity error [m/s], joint-position scratch [m];
+- a diagnostics row: the PI output F [N], the integral before the step [m],
+  then the map's own (`TorqueMap.diagnostic_sizes`).
 """
 
 from __future__ import annotations
@@ -17,43 +29,107 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = [
-    "JACOBIAN_TRANSPOSE_MAP",
-    "TIP_PI_DIAGNOSTICS",
-    "VIRTUAL_LINK_MAP",
-    "tip_pi_law",
-    "tip_pi_scratch_size",
-]
+from vlctrl.control.tip_pi import (
+    JACOBIAN_TRANSPOSE_KERNEL,
+    PARAMS_HEADER,
+    STATE_HEADER,
+    VIRTUAL_LINK_KERNEL,
+)
 
-VIRTUAL_LINK_MAP = 0.0
-JACOBIAN_TRANSPOSE_MAP = 1.0
-
-# Layout of the diagnostics row each step writes: name and width.
-TIP_PI_DIAGNOSTICS = (("force", 2), ("integral", 2), ("virtual_lengths", 2), ("virtual_angles", 2))
-
-
-def tip_pi_scratch_size(links: int) -> int:
-    """Length of the state vector `tip_pi_law` needs: the integral, then joint-position scratch."""
-    return 2 + 2 * (links + 1)
+__all__ = ["jacobian_transpose_map", "null_space_posture", "tip_pi_law", "virtual_link_map"]
 
 
 @numba.njit(cache=True)
-def tip_pi_law(params, state, v_ref, q, qd, tau, diag):
-    """One control step: PI on tip-velocity error, then the torque map ``params[0]`` names.
+def virtual_link_map(lengths, split, px, py, fx, fy, tau, diag):  # pragma: no cover - compiled
+    """tau = S^T J_v^T F through the virtual 2-link arm (`vlctrl.controller.VirtualLinkMap`).
 
-    params = [map, split, d, g, dt, L_1..L_N] (d, g, dt: the discrete PI of
-    `vlctrl.control.pi`); state = [integral_x, integral_y, scratch...] (mutated);
-    v_ref = reference tip velocity [m/s]; q, qd = joint state; tau = torques
-    out [N*m]; diag = F, the integral before this step, the virtual lengths
-    and angles.
+    px, py: joint positions p_0 (base) .. p_N (tip) [m]; F = (fx, fy) [N];
+    writes tau [N m] and diag = the virtual lengths [m] and angles [rad].
     """
-    torque_map = params[0]
-    split = int(params[1])
-    direct, integral_gain, dt = params[2], params[3], params[4]
-    lengths = params[5:]
     n = lengths.shape[0]
-    px = state[2 : 3 + n]  # joint positions p_0 (base) .. p_N (tip), eq. (2)
-    py = state[3 + n : 4 + 2 * n]
+    # The virtual 2-link arm: link 1 spans real links 1..split, link 2 the rest (Steps I-IV);
+    # a folded run of links is the chord from its first joint to its end.
+    w1x, w1y = px[split], py[split]
+    w2x, w2y = px[n] - px[split], py[n] - py[split]
+    l1 = np.sqrt(w1x * w1x + w1y * w1y)
+    lv = np.sqrt(w2x * w2x + w2y * w2y)
+    phi1 = np.arctan2(w1y, w1x)
+    phi2 = np.arctan2(w2y, w2x) - phi1
+    diag[0] = l1
+    diag[1] = lv
+    diag[2] = phi1
+    diag[3] = phi2
+    # Eq. (18) and tau_v = J_v^T F
+    mu13 = -l1 * np.sin(phi1) - lv * np.sin(phi1 + phi2)
+    mu14 = l1 * np.cos(phi1) + lv * np.cos(phi1 + phi2)
+    mu15 = -l1 * np.sin(phi1)
+    mu16 = l1 * np.cos(phi1)
+    tau_v1 = mu13 * fx + mu14 * fy
+    tau_v2 = (mu13 - mu15) * fx + (mu14 - mu16) * fy
+    # Chain rule of the virtual angles (vlctrl.controller.virtual_angle_jacobian)
+    for i in range(n):
+        if i == 0:
+            rate1 = 1.0
+        elif i < split:
+            rate1 = (w1x * (px[split] - px[i]) + w1y * (py[split] - py[i])) / (l1 * l1)
+        else:
+            rate1 = 0.0
+        if i <= split:
+            rate2 = 1.0
+        else:
+            rate2 = (w2x * (px[n] - px[i]) + w2y * (py[n] - py[i])) / (lv * lv)
+        tau[i] = rate1 * tau_v1 + (rate2 - rate1) * tau_v2
+
+
+@numba.njit(cache=True)
+def jacobian_transpose_map(px, py, fx, fy, tau):  # pragma: no cover - compiled
+    """tau_i = (p_tip - p_i) x F, the columns of eq. (6) (`JacobianTransposeMap`)."""
+    n = tau.shape[0]
+    for i in range(n):
+        tau[i] = (px[n] - px[i]) * fy - (py[n] - py[i]) * fx
+
+
+@numba.njit(cache=True)
+def null_space_posture(px, py, q, qd, target, stiffness, damping, tau):  # pragma: no cover
+    """tau += (I - J^T J^{+T}) (-Kn (q - q0) - Dn q') (`vlctrl.control.null_space`)."""
+    n = q.shape[0]
+    # J = [[-(py_N - py_i)], [px_N - px_i]]; J J^T = [[a, b], [b, c]]; J w
+    a = b = c = jwx = jwy = 0.0
+    for i in range(n):
+        jx = -(py[n] - py[i])
+        jy = px[n] - px[i]
+        w = -stiffness * (q[i] - target[i]) - damping * qd[i]
+        a += jx * jx
+        b += jx * jy
+        c += jy * jy
+        jwx += jx * w
+        jwy += jy * w
+    det = a * c - b * b
+    tip_x = (c * jwx - b * jwy) / det  # (J J^T)^-1 J w = (J^+)^T w
+    tip_y = (a * jwy - b * jwx) / det
+    for i in range(n):
+        jx = -(py[n] - py[i])
+        jy = px[n] - px[i]
+        w = -stiffness * (q[i] - target[i]) - damping * qd[i]
+        tau[i] += w - (jx * tip_x + jy * tip_y)
+
+
+@numba.njit(cache=True)
+def tip_pi_law(params, state, v_ref, q, qd, tau, diag):  # pragma: no cover - compiled
+    """One control step of a tip-PI controller (layouts in the module docstring).
+
+    v_ref: reference tip velocity [m/s]; q, qd: the joint state the controller
+    sees; tau: torques out [N m]; diag: the diagnostics row out. Advances the
+    integral state by ``step * e`` (0 for a PI whose integral MuJoCo integrates).
+    """
+    kernel = int(params[0])
+    split = int(params[1])
+    direct, integral_gain, step = params[2], params[3], params[4]
+    stiffness, damping = params[5], params[6]
+    n = (params.shape[0] - PARAMS_HEADER) // 2
+    lengths = params[PARAMS_HEADER : PARAMS_HEADER + n]
+    px = state[STATE_HEADER : STATE_HEADER + n + 1]  # joint positions p_0 .. p_N, eq. (2)
+    py = state[STATE_HEADER + n + 1 : STATE_HEADER + 2 * n + 2]
     px[0] = 0.0
     py[0] = 0.0
     angle = 0.0
@@ -68,7 +144,7 @@ def tip_pi_law(params, state, v_ref, q, qd, tau, diag):
         py[i + 1] = py[i] + lengths[i] * s
         vx -= lengths[i] * s * rate  # tip velocity, eq. (6)
         vy += lengths[i] * c * rate
-    # PI on the tip-velocity error (Fig. 8), Tustin: F = d e + g x, then x += dt e
+    # PI on the tip-velocity error (Fig. 8): F = d e + g x, then x += step e
     ex = v_ref[0] - vx
     ey = v_ref[1] - vy
     fx = direct * ex + integral_gain * state[0]
@@ -77,40 +153,17 @@ def tip_pi_law(params, state, v_ref, q, qd, tau, diag):
     diag[1] = fy
     diag[2] = state[0]
     diag[3] = state[1]
-    state[0] += dt * ex
-    state[1] += dt * ey
-    # The virtual 2-link arm: link 1 spans real links 1..split, link 2 the rest (Steps I-IV).
-    w1x, w1y = px[split], py[split]
-    w2x, w2y = px[n] - px[split], py[n] - py[split]
-    l1 = np.sqrt(w1x * w1x + w1y * w1y)
-    lv = np.sqrt(w2x * w2x + w2y * w2y)
-    phi1 = np.arctan2(w1y, w1x)
-    phi2 = np.arctan2(w2y, w2x) - phi1
-    diag[4] = l1
-    diag[5] = lv
-    diag[6] = phi1
-    diag[7] = phi2
-    if torque_map == JACOBIAN_TRANSPOSE_MAP:
-        for i in range(n):  # tau_i = (p_tip - p_i) x F, the columns of eq. (6)
-            tau[i] = (px[n] - px[i]) * fy - (py[n] - py[i]) * fx
-        return
-    # Eq. (18) and tau_v = J_v^T F
-    mu13 = -l1 * np.sin(phi1) - lv * np.sin(phi1 + phi2)
-    mu14 = l1 * np.cos(phi1) + lv * np.cos(phi1 + phi2)
-    mu15 = -l1 * np.sin(phi1)
-    mu16 = l1 * np.cos(phi1)
-    tau_v1 = mu13 * fx + mu14 * fy
-    tau_v2 = (mu13 - mu15) * fx + (mu14 - mu16) * fy
-    # Chain rule of the virtual angles (controller.virtual_angle_jacobian), lengths held constant
-    for i in range(n):
-        if i == 0:
-            rate1 = 1.0
-        elif i < split:
-            rate1 = (w1x * (px[split] - px[i]) + w1y * (py[split] - py[i])) / (l1 * l1)
-        else:
-            rate1 = 0.0
-        if i <= split:
-            rate2 = 1.0
-        else:
-            rate2 = (w2x * (px[n] - px[i]) + w2y * (py[n] - py[i])) / (lv * lv)
-        tau[i] = rate1 * tau_v1 + (rate2 - rate1) * tau_v2
+    state[2] = ex
+    state[3] = ey
+    state[0] += step * ex
+    state[1] += step * ey
+    if kernel == VIRTUAL_LINK_KERNEL:
+        virtual_link_map(lengths, split, px, py, fx, fy, tau, diag[4:])
+    elif kernel == JACOBIAN_TRANSPOSE_KERNEL:
+        jacobian_transpose_map(px, py, fx, fy, tau)
+    else:
+        for i in range(n):
+            tau[i] = np.nan  # an unknown kernel: the loop stops on the non-finite torque
+    if stiffness != 0.0 or damping != 0.0:
+        target = params[PARAMS_HEADER + n : PARAMS_HEADER + 2 * n]
+        null_space_posture(px, py, q, qd, target, stiffness, damping, tau)

@@ -20,10 +20,12 @@ from vlctrl.errors import ConfigError
 if TYPE_CHECKING:
     import control
 
+    from vlctrl.scenario.specs import ControllerSpec
+
 # python-control is imported where it is used: it costs ~2 s (scipy.signal, pyplot), which
 # commands that run nothing (list, model, inspect) should not pay.
 
-__all__ = ["DiscretePI", "pi_transfer_function"]
+__all__ = ["DiscretePI", "pi_transfer_function", "tip_pi_for"]
 
 
 def pi_transfer_function(kp: float, ki: float) -> control.TransferFunction:
@@ -72,9 +74,22 @@ class DiscretePI:
         b0, b1 = float(num[0]), float(num[1])
         return cls(kp=kp, ki=ki, dt=dt, direct=b0, integral_gain=(b0 + b1) / dt)
 
+    @property
+    def integral_step(self) -> float:
+        """How far the controller itself advances x per step and unit error [s]: dt."""
+        return self.dt
+
     def output(self, error: ArrayLike, integral: ArrayLike) -> NDArray[np.float64]:
         """F = d*e + g*x [N], for error e [m/s] and integral state x [m], any shape."""
         return self.direct * np.asarray(error) + self.integral_gain * np.asarray(integral)
+
+    def advance(self, integral: ArrayLike, error: ArrayLike) -> NDArray[np.float64]:
+        """The integral state after this step, x[k+1] = x[k] + dt e[k] [m]."""
+        return np.asarray(integral) + self.integral_step * np.asarray(error)
+
+    def parameters(self) -> dict[str, float | str]:
+        """The PI's settings as plain values, for results files."""
+        return {"kp": self.kp, "ki": self.ki, "pi_discretisation": "tustin"}
 
     def transfer_function(self) -> control.TransferFunction:
         """The discrete transfer function this filter realises (for checks)."""
@@ -83,3 +98,8 @@ class DiscretePI:
         return control.tf(
             [self.direct, self.integral_gain * self.dt - self.direct], [1.0, -1.0], self.dt
         )
+
+
+def tip_pi_for(spec: ControllerSpec, dt: float) -> DiscretePI:
+    """The PI a tip-PI controller of ``spec`` runs at control step ``dt`` [s]."""
+    return DiscretePI.from_gains(spec.gains.kp, spec.gains.ki, dt)

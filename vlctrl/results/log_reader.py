@@ -10,7 +10,6 @@ read as far as it goes and says where it stopped.
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,7 +23,7 @@ from mcap.stream_reader import StreamReader
 from numpy.typing import NDArray
 
 from vlctrl.errors import ConfigError, LogReadError
-from vlctrl.results.metrics import window_mask
+from vlctrl.results.metrics import CHUNK_STEPS, MetricsAccumulator
 from vlctrl.scenario.loading import scenario_from_mapping
 from vlctrl.scenario.specs import Scenario
 
@@ -137,21 +136,21 @@ class RunLog:
 def tip_metrics(tip: TipSeries, window: tuple[float, float], dt: float) -> TipMetrics:
     """Max-abs and RMS of the tip error per axis over ``window`` [s], in mm (NaN if empty).
 
-    ``dt`` is the control step [s]; it sets the tolerance on the window's ends
-    (`vlctrl.results.metrics.window_mask`), as in the run's own metrics.
+    ``dt`` is the control step [s]; it sets the tolerance on the window's ends.
+    The numbers come from `vlctrl.results.metrics.MetricsAccumulator`, fed the
+    logged samples, as a run's own metrics are fed its steps.
     """
-    mask = window_mask(tip.t, window, dt)
-    error = tip.error[mask]
-    if error.shape[0] == 0:
-        nan = math.nan
-        return TipMetrics({"x": nan, "y": nan}, {"x": nan, "y": nan}, window, 0)
-    max_abs = np.max(np.abs(error), axis=0) * 1e3
-    rms = np.sqrt(np.mean(error**2, axis=0)) * 1e3
+    accumulator = MetricsAccumulator([window], 0, dt)
+    for first in range(0, tip.t.shape[0], CHUNK_STEPS):
+        chunk = slice(first, first + CHUNK_STEPS)
+        t = tip.t[chunk]
+        accumulator.add(t, tip.error[chunk][None], None, [t.shape[0]])
+    scored = accumulator.metrics(0, steps_planned=tip.t.shape[0])
     return TipMetrics(
-        max_abs_error_mm={"x": float(max_abs[0]), "y": float(max_abs[1])},
-        rms_error_mm={"x": float(rms[0]), "y": float(rms[1])},
+        max_abs_error_mm=scored.max_abs_error_mm,
+        rms_error_mm=scored.rms_error_mm,
         window_s=window,
-        samples_in_window=int(mask.sum()),
+        samples_in_window=scored.samples_in_window,
     )
 
 

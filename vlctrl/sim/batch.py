@@ -11,11 +11,11 @@ and every stage of the step works on each arm's joints alone
 
 Controllers:
 
-- the tip-PI laws (virtual-link, jacobian-transpose: those offering
-  `Controller.compiled`) run in a numba loop over the arms between MuJoCo
-  steps, `vlctrl.control.kernels.tip_pi_law` for each, the whole chunk in compiled
-  code that calls ``mj_step`` by symbol without the GIL, so the shards of a
-  batch (one combined model each) step on separate threads;
+- the tip-PI laws (those offering `Controller.compiled`) run in the compiled
+  loop over the arms between MuJoCo steps (`vlctrl.sim.compiled.run_law_rows`,
+  the loop single runs use), the whole chunk in compiled code that calls
+  ``mj_step`` by symbol without the GIL, so the shards of a batch (one
+  combined model each) step on separate threads;
 - any other `Controller` is asked for each arm's torques in turn
   (``torques(t, q(N,), qd(N,))``, exactly as in a single run), with the
   physics still batched. A controller class may instead offer a classmethod
@@ -24,11 +24,12 @@ Controllers:
   ``torques(t, q(B,N), qd(B,N))`` gives row b exactly as ``controllers[b]``
   would; the batch then asks it once a step for every arm.
 
-Runs are scored while they step (`vlctrl.results.metrics`' numbers, over chunks of
-`CHUNK_STEPS` steps, so that memory does not grow with the duration; the
-references are evaluated per chunk too) and give the `Metrics` of a single
+Both are `vlctrl.sim.loop.ArmSet` with ``isolate`` on. Runs are scored while
+they step, by `vlctrl.results.metrics.MetricsAccumulator` over chunks of
+`CHUNK_STEPS` steps (so memory does not grow with the duration; the
+references are evaluated per chunk too), and give the `Metrics` of a single
 run of the same scenario: the same steps, torques and errors, accumulated in
-the same order; ``wall_time_s`` is the arm's share of the batch's loop. An
+the same chunks; ``wall_time_s`` is the arm's share of the batch's loop. An
 arm's numbers depend only on its own scenario, never on which arms share its
 batch or shard.
 
@@ -43,29 +44,28 @@ and numbers are exactly a single run's.
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import mujoco
-import numba
 import numpy as np
-from numba import types
 from numpy.typing import NDArray
 
 from vlctrl.arm.kinematics import tip_position
-from vlctrl.control.base import Controller
-from vlctrl.control.kernels import tip_pi_law
+from vlctrl.arm.model import MJ_MAXVAL
+from vlctrl.control.base import CompiledLaw, Controller
 from vlctrl.errors import ConfigError
-from vlctrl.results.metrics import Metrics, compute_metrics, window_mask
+from vlctrl.results.metrics import CHUNK_STEPS, Metrics, MetricsAccumulator, compute_metrics
 from vlctrl.scenario.specs import Scenario
-from vlctrl.sim.compiled import (  # loads libmujoco (for mj_step)
-    CompiledLaw,
-    compiled_loop_available,
+from vlctrl.sim.loop import (
+    ArmSet,
+    capture_mujoco_warnings,
+    compiled_loop_enabled,
+    divergence_reason,
+    run_closed_loop,
 )
-from vlctrl.sim.loop import capture_mujoco_warnings, run_closed_loop
 from vlctrl.sim.runner import Prepared
 
 __all__ = [
@@ -79,13 +79,8 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 
-CHUNK_STEPS = 1000  # control steps per chunk: references evaluated, runs scored, once per chunk
 _CHUNK_ELEMENTS = 2_000_000  # arms x links x CHUNK_STEPS of one recorded field (16 MB)
 _MAX_BATCH = 128  # per-arm cost within 2 % of 256 arms; units short enough for progress
-_MJ_MAXVAL = 1e10  # MuJoCo's mjMAXVAL: a state beyond it (or NaN) makes mj_step warn
-
-# mj_step(const mjModel*, mjData*), as vlctrl.compiled calls it: by name in libmujoco
-_mj_step = types.ExternalFunction("mj_step", types.void(types.intp, types.intp))
 
 
 @dataclass(frozen=True)
@@ -96,11 +91,13 @@ class BatchRun:
         prepared: What ran.
         metrics: Its metrics, those of a single run of the same scenario.
         mode: ``"batched"``, or ``"single"`` if it was rerun alone (MuJoCo warned).
+        loop: ``"compiled"`` or ``"python"``: which loop stepped it.
     """
 
     prepared: Prepared
     metrics: Metrics
     mode: str
+    loop: str
 
 
 def batch_key(scenario: Scenario) -> tuple[object, ...]:
@@ -193,103 +190,6 @@ def combined_model(mjcfs: Sequence[str]) -> mujoco.MjModel:
 
 
 # ---------------------------------------------------------------------------
-# Compiled kernels
-
-
-@numba.njit(cache=True, nogil=True)
-def _run_tip_pi_rows(
-    params,
-    state,
-    model_ptr,
-    data_ptr,
-    qpos,
-    qvel,
-    ctrl,
-    initial,
-    warnings,
-    v_ref,
-    first,
-    last,
-    substeps,
-    active,
-    stop_row,
-    redo,
-    q_rec,
-    tau_rec,
-    diag,
-):
-    # Rows first..last-1 of a chunk for every active arm. An arm whose torque is
-    # not finite leaves `active` with its row in `stop_row`; one whose torque
-    # MuJoCo would warn about (beyond mjMAXVAL) also, marked in `redo`. Returns
-    # (rows done, whether MuJoCo warned), stopping after the row in which it warned.
-    warned_before = 0
-    for w in range(warnings.shape[0]):
-        warned_before += warnings[w]
-    arms, links = qpos.shape
-    for j in range(first, last):
-        for b in range(arms):
-            if not active[b]:
-                continue
-            for i in range(links):
-                q_rec[b, j, i] = qpos[b, i]
-            tip_pi_law(
-                params[b], state[b], v_ref[b, j], q_rec[b, j], qvel[b], tau_rec[b, j], diag[b]
-            )
-            total = 0.0
-            for i in range(links):
-                total += tau_rec[b, j, i]
-            huge = False
-            for i in range(links):
-                huge = huge or abs(tau_rec[b, j, i]) > _MJ_MAXVAL
-            if huge or not np.isfinite(total):
-                # MuJoCo would zero every arm's ctrl for a huge one: keep it out of the
-                # model, and the arm at rest, where it cannot make MuJoCo warn.
-                active[b] = False
-                stop_row[b] = j
-                redo[b] = huge and np.isfinite(total)
-                for i in range(links):
-                    ctrl[b, i] = 0.0
-                    qpos[b, i] = initial[b, i]
-                    qvel[b, i] = 0.0
-                continue
-            for i in range(links):
-                ctrl[b, i] = tau_rec[b, j, i]
-        for _ in range(substeps):
-            _mj_step(model_ptr, data_ptr)
-        warned = 0
-        for w in range(warnings.shape[0]):
-            warned += warnings[w]
-        if warned != warned_before:
-            return j + 1, True
-    return last, False
-
-
-@numba.njit(cache=True, nogil=True)
-def _accumulate(
-    error, tau, rows, in_window, error_max, error_sumsq, window_count, tau_max, tau_sumsq
-):
-    # Running max |x| and sum of x^2, row after row as numpy's reductions over
-    # axis 0 do; a NaN, once seen, stays (np.max propagates it).
-    arms = error.shape[0]
-    for b in range(arms):
-        for j in range(rows[b]):
-            if in_window[b, j]:
-                for a in range(2):
-                    value = error[b, j, a]
-                    magnitude = abs(value)
-                    if error_max[b, a] == error_max[b, a] and not magnitude <= error_max[b, a]:
-                        error_max[b, a] = magnitude
-                    error_sumsq[b, a] += value * value
-                window_count[b] += 1
-            for i in range(tau.shape[2]):
-                value = tau[b, j, i]
-                magnitude = abs(value)
-                if tau_max[b, i] == tau_max[b, i] and not magnitude <= tau_max[b, i]:
-                    tau_max[b, i] = magnitude
-                tau_sumsq[b, i] += value * value
-
-
-# ---------------------------------------------------------------------------
 # The engine
 
 
@@ -300,27 +200,6 @@ def _initial_qpos(model: mujoco.MjModel) -> FloatArray:
     return np.array(model.key_qpos[key], dtype=float)
 
 
-@dataclass
-class _Scores:
-    """Per-arm running max |x| and sums of x^2 (`vlctrl.results.metrics.compute_metrics`)."""
-
-    error_max: FloatArray
-    error_sumsq: FloatArray
-    window_count: NDArray[np.int64]
-    tau_max: FloatArray
-    tau_sumsq: FloatArray
-
-    @classmethod
-    def zeros(cls, arms: int, links: int) -> _Scores:
-        return cls(
-            error_max=np.zeros((arms, 2)),
-            error_sumsq=np.zeros((arms, 2)),
-            window_count=np.zeros(arms, dtype=np.int64),
-            tau_max=np.zeros((arms, links)),
-            tau_sumsq=np.zeros((arms, links)),
-        )
-
-
 class _Shard:
     """Some arms of a batch in one combined model: stepped, scored and judged on their own.
 
@@ -328,60 +207,85 @@ class _Shard:
     an arm's numbers do not depend on which shard it is in.
     """
 
-    def __init__(self, prepared: Sequence[Prepared]) -> None:
+    def __init__(self, prepared: Sequence[Prepared], laws: Sequence[CompiledLaw] | None) -> None:
         self.prepared = prepared
         first = prepared[0].scenario
-        self.arms = arms = len(prepared)
+        arms = len(prepared)
         self.links = links = first.arm.links
         self.steps = first.sim.steps
-        self.substeps = first.sim.substeps
         self.dt = first.sim.dt
         self.times = np.arange(self.steps, dtype=np.float64) * self.dt
         self.lengths = np.array([p.scenario.arm.lengths for p in prepared])[:, None, :]
-        self.windows = [p.scenario.sim.resolved_window() for p in prepared]
         self.model = combined_model([p.mjcf for p in prepared])
         self.data = mujoco.MjData(self.model)
-        self.qpos = self.data.qpos.reshape(arms, links)
-        self.qvel = self.data.qvel.reshape(arms, links)
-        self.ctrl = self.data.ctrl.reshape(arms, links)
-        self.warnings = np.asarray(self.data.warning.number)
-        self.initial = np.stack([_initial_qpos(p.model) for p in prepared])
+        initial = np.stack([_initial_qpos(p.model) for p in prepared])
         mujoco.mj_resetData(self.model, self.data)
-        self.qpos[:] = self.initial
+        self.data.qpos[:] = initial.ravel()
         mujoco.mj_forward(self.model, self.data)
-        self.active = np.ones(arms, dtype=np.bool_)
-        self.redo = np.zeros(arms, dtype=np.bool_)
+        controllers = [p.controller for p in prepared]
+        stacked = _stack(controllers) if laws is None else None
+        if stacked is not None:
+            stacked.reset(initial.copy(), np.zeros_like(initial))
+        self.arms = ArmSet(
+            self.model,
+            self.data,
+            controllers,
+            laws=laws,
+            substeps=first.sim.substeps,
+            isolate=True,
+            stacked=stacked,
+        )
         self.stop_step = np.full(arms, self.steps, dtype=np.int64)
-        self.scores = _Scores.zeros(arms, links)
+        self.scores = MetricsAccumulator(
+            [p.scenario.sim.resolved_window() for p in prepared], links, self.dt
+        )
         chunk = min(CHUNK_STEPS, self.steps)
         self.q_rec = np.zeros((arms, chunk, links))
+        self.qd_rec = np.zeros((arms, chunk, links))
         self.tau_rec = np.zeros((arms, chunk, links))
-        self.chunk_stop = np.zeros(arms, dtype=np.int64)
+        self.diag = None if laws is None else np.zeros((arms, chunk, laws[0].diagnostics_size))
+        self.v_ref = np.zeros((arms, chunk, 2))
         self.cancelled = False
 
     def run(self) -> None:
         """Every chunk of the run (until `cancelled`), then `metrics` has each arm's numbers."""
+        arms = self.arms
         for first in range(0, self.steps, CHUNK_STEPS):
             if self.cancelled:
                 return
             rows = min(CHUNK_STEPS, self.steps - first)
-            scored = self.active.copy()
-            self.chunk_stop[:] = rows
+            scored = arms.active.copy()
+            arms.stop_row[:] = rows
             self.run_rows(first, rows)
-            scored &= ~self.redo
-            stopped = scored & ~self.active
-            self.stop_step[stopped] = first + self.chunk_stop[stopped]
-            self.score(first, rows, np.where(scored, self.chunk_stop, 0))
-            if not self.active.any():
+            scored &= ~arms.redo
+            stopped = scored & ~arms.active
+            self.stop_step[stopped] = first + arms.stop_row[stopped]
+            self.score(first, rows, np.where(scored, arms.stop_row, 0))
+            if not arms.active.any():
                 break
 
     def run_rows(self, first: int, rows: int) -> None:
-        """Step rows 0..rows-1 of the chunk starting at step ``first``, recording q and tau."""
-        raise NotImplementedError
+        """Step rows 0..rows-1 of the chunk starting at step ``first``, recording q, qd and tau."""
+        t = self.times[first : first + rows]
+        if self.arms.laws is not None:
+            for b, p in enumerate(self.prepared):
+                if self.arms.active[b]:
+                    self.v_ref[b, :rows] = p.reference.velocity(t)
+        done = 0
+        while done < rows:
+            done, warned = self.arms.run_rows(
+                done, rows, t, self.v_ref, self.q_rec, self.qd_rec, self.tau_rec, self.diag
+            )
+            if warned:
+                self.on_warning(done - 1)
+            elif done < rows:  # no arm is left
+                return
 
     def warm_up(self) -> None:
-        """Compile (or load from numba's cache) the kernels, so that timings exclude it."""
-        self.score(0, 0, np.zeros(self.arms, dtype=np.int64))
+        """Compile (or load from numba's cache) the compiled loop, so that timings exclude it."""
+        if self.arms.laws is not None:
+            self.arms.run_rows(0, 0, self.times, self.v_ref, self.q_rec, self.qd_rec,
+                               self.tau_rec, self.diag)  # fmt: skip
 
     def on_warning(self, row: int) -> None:
         """MuJoCo warned in ``row``: the arms to blame are redone alone (all, if none is found).
@@ -391,163 +295,42 @@ class _Shard:
         state, which only its own joints see. It is put back at rest with no
         torque, so that it warns no more.
         """
-        bad = np.zeros(self.arms, dtype=bool)
-        state = (self.qpos, self.qvel, self.data.qacc, self.q_rec[:, row], self.tau_rec[:, row])
+        arms = self.arms
+        bad = np.zeros(arms.arms, dtype=bool)
+        state = (arms.qpos, arms.qvel, self.data.qacc, self.q_rec[:, row], self.tau_rec[:, row])
         with np.errstate(invalid="ignore"):
             for values in state:
-                bad |= ~np.all(np.abs(values.reshape(self.arms, -1)) <= _MJ_MAXVAL, axis=1)
-        self.stop(bad)
-        culprits = bad & self.active
+                bad |= ~np.all(np.abs(values.reshape(arms.arms, -1)) <= MJ_MAXVAL, axis=1)
+        culprits = bad & arms.active
+        arms.stop(bad)
         if not bad.any():
-            culprits = self.active.copy()
-            self.stop(culprits)
-        self.active[culprits] = False
-        self.redo[culprits] = True
-
-    def stop(self, arms: NDArray[np.bool_]) -> None:
-        """Put arms at rest with no torque, where they cannot make MuJoCo warn."""
-        self.qpos[arms] = self.initial[arms]
-        self.qvel[arms] = 0.0
-        self.data.qacc_warmstart.reshape(self.arms, self.links)[arms] = 0.0
-        self.ctrl[arms] = 0.0
+            culprits = arms.active.copy()
+            arms.stop(culprits)
+        arms.redo[culprits] = True
 
     def score(self, first: int, rows: int, valid_rows: NDArray[np.int64]) -> None:
         """Add the chunk's first ``valid_rows[b]`` rows of each arm to its scores."""
         t = self.times[first : first + rows]
-        in_window = np.stack([window_mask(t, window, self.dt) for window in self.windows])
-        error = np.zeros((self.arms, rows, 2))
-        scored = np.flatnonzero(in_window.any(axis=0))
+        scored = np.flatnonzero(self.scores.in_window(t).any(axis=0))
+        error = None
         if scored.size:  # the tip error only where some arm's window is
+            error = np.zeros((self.arms.arms, rows, 2))
             span = slice(int(scored[0]), int(scored[-1]) + 1)
             positions = np.stack([p.reference.position(t[span]) for p in self.prepared])
             error[:, span] = positions - tip_position(self.lengths, self.q_rec[:, span])
-        s = self.scores
-        _accumulate(
-            error,
-            self.tau_rec[:, :rows],
-            valid_rows,
-            in_window,
-            s.error_max,
-            s.error_sumsq,
-            s.window_count,
-            s.tau_max,
-            s.tau_sumsq,
-        )
+        self.scores.add(t, error, self.tau_rec[:, :rows], valid_rows)
 
     def metrics(self, b: int, wall_time_s: float) -> Metrics:
         """Arm ``b``'s metrics, as `vlctrl.results.metrics.compute_metrics` gives a single run."""
-        s = self.scores
         steps = int(self.stop_step[b])
-        count = int(s.window_count[b])
-        nan = float("nan")
-        max_abs = s.error_max[b] * 1e3 if count else np.full(2, nan)
-        rms = np.sqrt(s.error_sumsq[b] / count) * 1e3 if count else np.full(2, nan)
-        peak = s.tau_max[b] if steps else np.full(self.links, nan)
-        rms_tau = np.sqrt(s.tau_sumsq[b] / steps) if steps else np.full(self.links, nan)
         diverged = steps < self.steps
-        reason = (
-            f"controller returned a non-finite torque at t = {self.times[steps]:.4f} s"
-            if diverged
-            else ""
-        )
-        return Metrics(
-            max_abs_error_mm={"x": float(max_abs[0]), "y": float(max_abs[1])},
-            rms_error_mm={"x": float(rms[0]), "y": float(rms[1])},
-            peak_torque_nm=[float(v) for v in peak],
-            rms_torque_nm=[float(v) for v in rms_tau],
-            window_s=self.windows[b],
-            samples_in_window=count,
-            diverged=diverged,
+        return self.scores.metrics(
+            b,
+            steps_planned=self.steps,
             status="diverged" if diverged else "completed",
-            reason=reason,
+            reason=divergence_reason("torque", float(self.times[steps])) if diverged else "",
             wall_time_s=wall_time_s,
         )
-
-
-class _TipPiShard(_Shard):
-    """Tip-PI laws: a chunk runs in `_run_tip_pi_rows`, without the GIL."""
-
-    def __init__(self, prepared: Sequence[Prepared], laws: Sequence[CompiledLaw]) -> None:
-        super().__init__(prepared)
-        self.params = np.stack([law.params for law in laws])
-        self.state = np.stack([law.state for law in laws])
-        self.diag = np.zeros((self.arms, laws[0].diagnostics_size))
-        self.v_ref = np.zeros((self.arms, self.q_rec.shape[1], 2))
-
-    def warm_up(self) -> None:
-        super().warm_up()
-        self.run_rows(0, 0)
-
-    def run_rows(self, first: int, rows: int) -> None:
-        t = self.times[first : first + rows]
-        for b, p in enumerate(self.prepared):
-            if self.active[b]:
-                self.v_ref[b, :rows] = p.reference.velocity(t)
-        done = 0
-        while True:
-            done, warned = _run_tip_pi_rows(
-                self.params,
-                self.state,
-                self.model._address,
-                self.data._address,
-                self.qpos,
-                self.qvel,
-                self.ctrl,
-                self.initial,
-                self.warnings,
-                self.v_ref,
-                done,
-                rows,
-                self.substeps,
-                self.active,
-                self.chunk_stop,
-                self.redo,
-                self.q_rec,
-                self.tau_rec,
-                self.diag,
-            )
-            if warned:
-                self.on_warning(done - 1)
-            if done >= rows:
-                break
-
-
-class _ControllerShard(_Shard):
-    """Any controller: torques from `Controller.torques`, per arm or for all arms at once."""
-
-    def __init__(self, prepared: Sequence[Prepared]) -> None:
-        super().__init__(prepared)
-        self.qd_rec = np.zeros_like(self.q_rec)
-        self.stacked = _stack([p.controller for p in prepared])
-        if self.stacked is not None:
-            self.stacked.reset(self.initial.copy(), np.zeros_like(self.initial))
-
-    def run_rows(self, first: int, rows: int) -> None:
-        for j in range(rows):
-            t = float(self.times[first + j])
-            self.q_rec[:, j] = self.qpos
-            self.qd_rec[:, j] = self.qvel
-            active = np.flatnonzero(self.active).tolist()
-            if self.stacked is not None:
-                self.tau_rec[:, j] = self.stacked.torques(t, self.q_rec[:, j], self.qd_rec[:, j])
-            else:
-                for b in active:
-                    controller = self.prepared[b].controller
-                    self.tau_rec[b, j] = controller.torques(t, self.q_rec[b, j], self.qd_rec[b, j])
-            for b in active:
-                tau = self.tau_rec[b, j]
-                finite = math.isfinite(float(np.sum(tau)))
-                huge = finite and not np.all(np.abs(tau) <= _MJ_MAXVAL)
-                if huge or not finite:  # see _run_tip_pi_rows
-                    self.active[b] = False
-                    self.chunk_stop[b] = j
-                    self.redo[b] = huge
-                    self.stop(np.arange(self.arms) == b)
-            self.ctrl[:] = np.where(self.active[:, None], self.tau_rec[:, j], 0.0)
-            before = int(self.warnings.sum())
-            mujoco.mj_step(self.model, self.data, self.substeps)
-            if int(self.warnings.sum()) != before:
-                self.on_warning(j)
 
 
 def _stack(controllers: Sequence[Controller]) -> Controller | None:
@@ -569,9 +352,9 @@ def run_batch(
         prepared: The scenarios, from `vlctrl.sim.runner.prepare`; their
             controllers are reset here.
         threads: Shards (combined models) stepped on parallel threads, the
-            arms split evenly among them. Only the compiled laws release the
+            arms split evenly among them. Only the compiled loop releases the
             GIL; other controllers run in one shard.
-        compiled: Run the tip-PI laws in compiled code, as single runs do.
+        compiled: Run the compiled laws in the compiled loop, as single runs do.
             False asks every controller for its numpy torques instead, as a
             single run with ``compiled=False`` does.
 
@@ -597,7 +380,7 @@ def run_batch(
     use_laws = (
         len(fast) == len(prepared)
         and len({law.params.shape for law in fast}) == 1
-        and compiled_loop_available()
+        and compiled_loop_enabled()
     )
     parts = np.array_split(np.arange(len(prepared)), max(1, min(threads, len(prepared))))
     if not use_laws:
@@ -606,10 +389,7 @@ def run_batch(
     with capture_mujoco_warnings():
         for part in parts:
             subset = [prepared[b] for b in part]
-            if use_laws:
-                shards.append(_TipPiShard(subset, [fast[b] for b in part]))
-            else:
-                shards.append(_ControllerShard(subset))
+            shards.append(_Shard(subset, [fast[b] for b in part] if use_laws else None))
         shards[0].warm_up()
         start = time.perf_counter()  # as a single run's wall time: the loop alone
         if len(shards) == 1:
@@ -628,14 +408,15 @@ def run_batch(
     runs: list[BatchRun] = []
     for shard in shards:
         for b, p in enumerate(shard.prepared):
-            if shard.redo[b]:
-                runs.append(BatchRun(p, _run_alone(p, compiled), "single"))
+            if shard.arms.redo[b]:
+                metrics, loop = _run_alone(p, compiled)
+                runs.append(BatchRun(p, metrics, "single", loop))
             else:
-                runs.append(BatchRun(p, shard.metrics(b, share), "batched"))
+                runs.append(BatchRun(p, shard.metrics(b, share), "batched", shard.arms.loop))
     return runs
 
 
-def _run_alone(prepared: Prepared, compiled: bool) -> Metrics:
+def _run_alone(prepared: Prepared, compiled: bool) -> tuple[Metrics, str]:
     """A single run of ``prepared``, as `vlctrl.sim.runner.run_scenario` does it."""
     scenario = prepared.scenario
     recording = run_closed_loop(
@@ -646,6 +427,7 @@ def _run_alone(prepared: Prepared, compiled: bool) -> Metrics:
         substeps=scenario.sim.substeps,
         compiled=compiled,
     )
-    return compute_metrics(
+    metrics = compute_metrics(
         recording, scenario.arm.lengths, prepared.reference, scenario.sim.resolved_window()
     )
+    return metrics, recording.loop

@@ -1,15 +1,20 @@
-"""The compiled closed loop: control law and ``mj_step`` in one numba loop, no Python per step.
+"""The compiled loop: control laws and ``mj_step`` in one numba loop, no Python per step.
 
 A MuJoCo step of the paper's arm costs a few microseconds; a Python-level
-control law around it costs several times that. A controller that offers a
-`CompiledLaw` (parameters for `vlctrl.control.kernels.tip_pi_law`) is instead run by
-`run_chunk`, which calls libmujoco's ``mj_step`` by symbol on the
-MjModel/MjData that the Python bindings own, so the loop does not return to
-Python until a chunk (one recorder stride) is done. The numbers are those of
-the Python loop, step for step (tests/test_compiled.py).
+control law around it costs many times that. A controller that offers a
+`vlctrl.control.base.CompiledLaw` (the constants of
+`vlctrl.control.kernels.tip_pi_law`) is instead run by `run_law_rows`, which
+calls libmujoco's ``mj_step`` by symbol on the MjModel/MjData that the Python
+bindings own, so the loop does not return to Python until a chunk of rows is
+done, and runs without the GIL. The same function steps one arm (a single
+run) or many arms side by side in one combined model (a batch,
+`vlctrl.sim.batch`); `vlctrl.sim.loop` drives it, and holds its numbers to the
+Python loop's (tests/test_compiled.py).
 
 The loop is cached on disk by numba (``cache=True``), so only the first run on
-a machine pays its compilation.
+a machine pays its compilation. libmujoco is loaded into LLVM's symbol table
+when this module is imported, before numba links (or loads from its cache)
+the loop that calls it.
 """
 
 from __future__ import annotations
@@ -23,14 +28,11 @@ import mujoco
 import numba
 import numpy as np
 from numba import types
-from numpy.typing import NDArray
 
-from vlctrl.control.base import CompiledLaw
+from vlctrl.arm.model import MJ_MAXVAL
 from vlctrl.control.kernels import tip_pi_law
 
-__all__ = ["CompiledLaw", "compiled_loop_available", "run_chunk", "warm_up"]
-
-FloatArray = NDArray[np.float64]
+__all__ = ["compiled_loop_available", "run_law_rows"]
 
 
 def _find_libmujoco() -> str | None:
@@ -58,13 +60,12 @@ def compiled_loop_available() -> bool:
 
 _load_libmujoco()  # before numba links (or loads from its cache) the loop below
 
-
 # mj_step(const mjModel*, mjData*), resolved by name in libmujoco; pointers passed as intp.
 _mj_step = types.ExternalFunction("mj_step", types.void(types.intp, types.intp))
 
 
-@numba.njit(cache=True)
-def _run_steps(
+@numba.njit(cache=True, nogil=True)
+def run_law_rows(  # pragma: no cover - compiled
     params,
     state,
     model_ptr,
@@ -77,90 +78,76 @@ def _run_steps(
     first,
     last,
     substeps,
+    active,
+    stop_row,
+    redo,
+    isolate,
+    initial,
     q_rec,
     qd_rec,
     tau_rec,
     diag_rec,
 ):
-    # Returns (steps done, code): 0 ran to `last`, 1 non-finite torque, 2 MuJoCo warned.
+    """Rows ``first``..``last``-1 for every active arm: the law, then ``substeps`` mj_steps.
+
+    Arrays are per arm b: ``params[b]``, ``state[b]`` (the law's), ``qpos``,
+    ``qvel`` ``(B, N)`` and ``ctrl`` ``(B, nu)`` (views of the MjData),
+    ``v_ref[b, j]`` the reference tip velocity of row j [m/s], the records
+    ``q_rec``, ``qd_rec``, ``tau_rec`` ``(B, rows, N)`` and ``diag_rec``
+    ``(B, rows, D)``; ``warnings`` is MuJoCo's warning counters.
+
+    An arm whose torque is not finite stops there: it leaves ``active`` with
+    its row in ``stop_row`` (that row holds its state but not a torque it
+    applied). With ``isolate`` (a batch), so does an arm whose torque MuJoCo
+    would warn about (beyond mjMAXVAL), marked in ``redo``: MuJoCo would zero
+    every arm's ctrl for it, so it is kept out of the model, at rest with no
+    torque, where it cannot make MuJoCo warn. Without ``isolate`` (one arm) the
+    torque is applied and MuJoCo's warning stops the run.
+
+    Returns:
+        ``(rows done, warned)``: stops after the row in which MuJoCo warned,
+        or before a row no arm is active in.
+    """
     warned_before = 0
     for w in range(warnings.shape[0]):
         warned_before += warnings[w]
-    for k in range(first, last):
-        q_rec[k, :] = qpos
-        qd_rec[k, :] = qvel
-        tip_pi_law(params, state, v_ref[k], q_rec[k], qd_rec[k], tau_rec[k], diag_rec[k])
-        total = 0.0
-        for i in range(ctrl.shape[0]):
-            total += tau_rec[k, i]
-        if not np.isfinite(total):
-            return k, 1
-        ctrl[:] = tau_rec[k]
+    arms, links = qpos.shape
+    for j in range(first, last):
+        running = 0
+        for b in range(arms):
+            if not active[b]:
+                continue
+            for i in range(links):
+                q_rec[b, j, i] = qpos[b, i]
+                qd_rec[b, j, i] = qvel[b, i]
+            tip_pi_law(
+                params[b], state[b], v_ref[b, j], q_rec[b, j], qd_rec[b, j], tau_rec[b, j],
+                diag_rec[b, j],
+            )  # fmt: skip
+            total = 0.0
+            huge = False
+            for i in range(links):
+                total += tau_rec[b, j, i]
+                huge = huge or abs(tau_rec[b, j, i]) > MJ_MAXVAL
+            if not np.isfinite(total) or (isolate and huge):
+                active[b] = False
+                stop_row[b] = j
+                redo[b] = isolate and huge and np.isfinite(total)
+                for i in range(links):
+                    ctrl[b, i] = 0.0
+                    qpos[b, i] = initial[b, i]
+                    qvel[b, i] = 0.0
+                continue
+            running += 1
+            for i in range(links):
+                ctrl[b, i] = tau_rec[b, j, i]
+        if running == 0:
+            return j, False
         for _ in range(substeps):
             _mj_step(model_ptr, data_ptr)
         warned = 0
         for w in range(warnings.shape[0]):
             warned += warnings[w]
         if warned != warned_before:
-            return k + 1, 2
-    return last, 0
-
-
-def run_chunk(
-    law: CompiledLaw,
-    model: mujoco.MjModel,
-    data: mujoco.MjData,
-    v_ref: FloatArray,
-    first: int,
-    last: int,
-    substeps: int,
-    q_rec: FloatArray,
-    qd_rec: FloatArray,
-    tau_rec: FloatArray,
-    diag_rec: FloatArray,
-) -> tuple[int, int]:
-    """Run control steps ``first``..``last``-1 (``substeps`` mj_steps each) in compiled code.
-
-    Returns:
-        ``(steps_done, code)``: code 0 if the chunk finished, 1 if the law gave a
-        non-finite torque at step ``steps_done``, 2 if MuJoCo warned during the
-        step before ``steps_done``.
-    """
-    done, code = _run_steps(
-        law.params,
-        law.state,
-        model._address,
-        data._address,
-        data.qpos,
-        data.qvel,
-        data.ctrl,
-        np.asarray(data.warning.number),
-        v_ref,
-        first,
-        last,
-        substeps,
-        q_rec,
-        qd_rec,
-        tau_rec,
-        diag_rec,
-    )
-    return int(done), int(code)
-
-
-def warm_up(law: CompiledLaw, model: mujoco.MjModel, data: mujoco.MjData) -> None:
-    """Compile (or load from cache) the loop with a zero-step call, so run timings exclude it."""
-    n = model.nq
-    empty = np.zeros((1, n))
-    run_chunk(
-        law,
-        model,
-        data,
-        np.zeros((1, 2)),
-        0,
-        0,
-        1,
-        empty,
-        empty.copy(),
-        empty.copy(),
-        np.zeros((1, law.diagnostics_size)),
-    )
+            return j + 1, True
+    return last, False

@@ -1,134 +1,238 @@
-"""The closed loop: step MuJoCo at a fixed step, apply the controller's torques every step, record.
+"""The closed loop: arms stepped in MuJoCo at a fixed control step, torques held, recorded.
 
-The controller's torque is held over each step (zero-order hold), as a
-digital controller's would be. The loop stores, per step, the time, joint
-state and torque in preallocated arrays (everything else, such as the tip and
-the reference, is derived from those afterwards) and hands samples to
-recorders at their own rates. It stops early, and says why, when MuJoCo warns
-(NaN, Inf or huge state: MuJoCo would silently reset the state) or the
-controller returns a non-finite torque; an exception or Ctrl-C inside the loop
-still finishes every recorder with the data up to that step before propagating.
+One loop serves every run. `ArmSet` holds one arm (a single run, on the
+scenario's own model) or many (a batch, side by side in one combined model,
+`vlctrl.sim.batch`) and steps them row by row: at each control step each
+active arm's controller gives its torques, which are held over the step
+(zero-order hold, as a digital controller's would be) while MuJoCo takes
+``substeps`` steps. The law runs either compiled (`vlctrl.sim.compiled`, when
+every arm's controller offers a `vlctrl.control.base.CompiledLaw`) or as the
+controllers' numpy ``torques`` between ``mj_step`` calls; the two give the
+same numbers, and the recording says which ran.
+
+What differs between a single run and a batch is a parameter, ``isolate``:
+an arm whose torque is not finite stops in both; with ``isolate`` (a batch)
+an arm that would make MuJoCo warn is taken out of the model, so that it
+cannot spoil the others, and rerun alone by the batch; without it (a single
+run) MuJoCo's warning stops the run, which says why.
+
+`run_closed_loop` is the single run: it stores every step in preallocated
+arrays and hands samples to recorders at their own rates; an exception or
+Ctrl-C inside the loop still finishes every recorder with the data up to that
+step before propagating.
 """
 
 from __future__ import annotations
 
-import contextlib
 import math
+import os
 import time
-from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, field
-from typing import Protocol
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from vlctrl.arm.model import reset_to_initial
-from vlctrl.control.base import Controller
+from vlctrl.arm.model import MJ_MAXVAL, reset_to_initial
+from vlctrl.control.base import CompiledLaw, Controller
 from vlctrl.references.trajectories import Trajectory
-from vlctrl.sim.compiled import CompiledLaw, compiled_loop_available, run_chunk, warm_up
+from vlctrl.sim.recording import (
+    ListRecorder,
+    Recorder,
+    Recording,
+    Sample,
+    capture_mujoco_warnings,
+)
 
-__all__ = ["Recorder", "Recording", "Sample", "capture_mujoco_warnings", "run_closed_loop"]
+__all__ = [
+    "ArmSet",
+    "ListRecorder",
+    "Recorder",
+    "Recording",
+    "Sample",
+    "capture_mujoco_warnings",
+    "compiled_loop_enabled",
+    "run_closed_loop",
+]
 
 FloatArray = NDArray[np.float64]
 
+MAX_ROWS = 20_000  # control steps per compiled call when no recorder asks for fewer (~0.2 s)
+MAX_PHYSICS_STEPS = 20_000  # mj_steps per compiled call, whatever the substeps: Ctrl-C acts soon
 
-@dataclass
-class Recording:
-    """What a closed-loop run recorded, one row per completed step.
 
-    Row k holds the state at time ``t[k]`` and the torque applied from
-    ``t[k]`` to ``t[k] + dt``. Arrays are trimmed to the steps completed.
+def compiled_loop_enabled() -> bool:
+    """Whether the compiled loop may run: not disabled by VLCTRL_NO_COMPILED=1, libmujoco found.
 
-    Attributes:
-        t: Times [s], ``(K,)``.
-        q: Joint angles [rad], ``(K, N)``.
-        qd: Joint rates [rad/s], ``(K, N)``.
-        tau: Applied joint torques [N*m], ``(K, N)``.
-        dt: Step [s].
-        steps_planned: Steps the run was meant to take.
-        status: ``"completed"``, ``"diverged"``, ``"interrupted"`` or ``"error"``.
-        reason: Why it stopped early (empty if completed).
-        wall_time_s: Wall-clock time of the loop [s].
+    Imports numba (through `vlctrl.sim.compiled`) only if it is not disabled.
+    """
+    if os.environ.get("VLCTRL_NO_COMPILED", "") not in ("", "0"):
+        return False
+    from vlctrl.sim.compiled import compiled_loop_available  # numba, only when it can run
+
+    return compiled_loop_available()
+
+
+def divergence_reason(kind: str, t: float, warnings: Sequence[str] = ()) -> str:
+    """The one-line reason a run stopped early, for a non-finite torque or a MuJoCo warning."""
+    if kind == "torque":
+        return f"controller returned a non-finite torque at t = {t:.4f} s"
+    return f"MuJoCo warned during the step at t = {t:.4f} s: {warnings[0] if warnings else ''}"
+
+
+class ArmSet:
+    """Arms side by side in one MjData, stepped row by row, each by its own controller.
+
+    Arm b's joints are ``qpos[b*N:(b+1)*N]`` and its motors ``ctrl[b*N:(b+1)*N]``.
+
+    Args:
+        model: One arm's model, or a combined model of ``len(controllers)`` arms.
+        data: Its MjData, at the initial state.
+        controllers: One per arm, already reset.
+        laws: Their compiled laws, one per arm, to run the compiled loop; None
+            runs the controllers' numpy ``torques``.
+        substeps: MuJoCo steps per control step.
+        isolate: Take an arm that would make MuJoCo warn out of the model (a
+            batch) rather than let MuJoCo's warning stop the run (one arm).
+        stacked: One controller whose ``torques(t, q (B, N), qd (B, N))`` gives
+            every arm's row at once (see `vlctrl.sim.batch`), or None.
     """
 
-    t: FloatArray
-    q: FloatArray
-    qd: FloatArray
-    tau: FloatArray
-    dt: float
-    steps_planned: int
-    status: str = "completed"
-    reason: str = ""
-    wall_time_s: float = 0.0
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        data: mujoco.MjData,
+        controllers: Sequence[Controller],
+        *,
+        laws: Sequence[CompiledLaw] | None = None,
+        substeps: int = 1,
+        isolate: bool = False,
+        stacked: Controller | None = None,
+    ) -> None:
+        self.model = model
+        self.data = data
+        self.controllers = controllers
+        self.arms = arms = len(controllers)
+        self.links = links = model.nq // arms
+        self.substeps = substeps
+        self.isolate = isolate
+        self.stacked = stacked
+        self.qpos = data.qpos.reshape(arms, links)
+        self.qvel = data.qvel.reshape(arms, links)
+        self.ctrl = data.ctrl.reshape(arms, model.nu // arms)
+        self.warnings = np.asarray(data.warning.number)
+        self.initial = self.qpos.copy()
+        self.active = np.ones(arms, dtype=np.bool_)
+        self.stop_row = np.zeros(arms, dtype=np.int64)
+        self.redo = np.zeros(arms, dtype=np.bool_)
+        self.laws = laws
+        if laws is not None:
+            self.params = np.stack([law.params for law in laws])
+            self.state = np.stack([law.state for law in laws])
 
     @property
-    def diverged(self) -> bool:
-        """True if the run stopped because the simulation or the controller blew up."""
-        return self.status == "diverged"
+    def loop(self) -> str:
+        """``"compiled"`` or ``"python"``: which loop `run_rows` runs."""
+        return "python" if self.laws is None else "compiled"
 
-    @property
-    def steps(self) -> int:
-        """Steps completed."""
-        return int(self.t.shape[0])
+    def run_rows(
+        self,
+        first: int,
+        last: int,
+        t: FloatArray,
+        v_ref: FloatArray | None,
+        q_rec: FloatArray,
+        qd_rec: FloatArray,
+        tau_rec: FloatArray,
+        diag_rec: FloatArray | None,
+    ) -> tuple[int, bool]:
+        """Step rows ``first``..``last``-1, recording each arm's state and torque.
 
+        Args:
+            first, last: Rows of the record arrays to fill.
+            t: Time of each row [s] (the Python loop's controllers are asked at it).
+            v_ref: Reference tip velocity per arm and row [m/s], ``(B, rows, 2)``,
+                for the compiled laws (None for the Python loop).
+            q_rec, qd_rec, tau_rec: Records, ``(B, rows, N)``.
+            diag_rec: The compiled laws' diagnostics rows ``(B, rows, D)``.
 
-@dataclass(frozen=True)
-class Sample:
-    """One step as a recorder sees it (copies, safe to keep).
+        Returns:
+            ``(rows done, warned)``: see `vlctrl.sim.compiled.run_law_rows`.
+        """
+        if self.laws is not None:
+            from vlctrl.sim.compiled import run_law_rows  # numba: only for the compiled loop
 
-    Attributes:
-        step: Step index k.
-        t: Time [s].
-        q: Joint angles [rad].
-        qd: Joint rates [rad/s].
-        tau: Torques applied over this step [N*m].
-        diagnostics: The controller's internals at this step, by name
-            (``Controller.diagnostics``; e.g. the PI output ``force``).
-    """
+            done, warned = run_law_rows(
+                self.params,
+                self.state,
+                self.model._address,
+                self.data._address,
+                self.qpos,
+                self.qvel,
+                self.ctrl,
+                self.warnings,
+                v_ref,
+                first,
+                last,
+                self.substeps,
+                self.active,
+                self.stop_row,
+                self.redo,
+                self.isolate,
+                self.initial,
+                q_rec,
+                qd_rec,
+                tau_rec,
+                diag_rec,
+            )
+            return int(done), bool(warned)
+        return self._run_python_rows(first, last, t, q_rec, qd_rec, tau_rec)
 
-    step: int
-    t: float
-    q: FloatArray
-    qd: FloatArray
-    tau: FloatArray
-    diagnostics: dict[str, FloatArray]
+    def _run_python_rows(
+        self,
+        first: int,
+        last: int,
+        t: FloatArray,
+        q_rec: FloatArray,
+        qd_rec: FloatArray,
+        tau_rec: FloatArray,
+    ) -> tuple[int, bool]:
+        links = self.links
+        for j in range(first, last):
+            time_j = float(t[j])
+            q_rec[:, j] = self.qpos
+            qd_rec[:, j] = self.qvel
+            active = np.flatnonzero(self.active).tolist()
+            if self.stacked is not None:
+                tau_rec[:, j] = self.stacked.torques(time_j, q_rec[:, j], qd_rec[:, j])
+            else:
+                for b in active:
+                    tau_rec[b, j] = self.controllers[b].torques(time_j, q_rec[b, j], qd_rec[b, j])
+            for b in active:
+                tau = tau_rec[b, j]
+                finite = math.isfinite(float(np.sum(tau)))
+                huge = finite and not bool(np.all(np.abs(tau) <= MJ_MAXVAL))
+                if not finite or (self.isolate and huge):  # as `run_law_rows` does
+                    self.stop_row[b] = j
+                    self.redo[b] = self.isolate and huge
+                    self.stop(np.arange(self.arms) == b)
+            if not self.active.any():
+                return j, False
+            self.ctrl[:, :links] = np.where(self.active[:, None], tau_rec[:, j], 0.0)
+            before = int(self.warnings.sum())
+            mujoco.mj_step(self.model, self.data, self.substeps)
+            if int(self.warnings.sum()) != before:
+                return j + 1, True
+        return last, False
 
-
-class Recorder(Protocol):
-    """Something that watches a run: MCAP logs, live plots, progress.
-
-    ``every`` is the recording stride in steps (1 = every step); `record` is
-    called at steps 0, every, 2*every, ... `finish` is always called, also
-    when the run stops early or raises, with what was recorded; it must leave
-    its output readable.
-    """
-
-    every: int
-
-    def record(self, sample: Sample) -> None:
-        """Take one sample."""
-
-    def finish(self, recording: Recording) -> None:
-        """Close the output with the run's final recording."""
-
-
-@contextlib.contextmanager
-def capture_mujoco_warnings() -> Iterator[list[str]]:
-    """Collect MuJoCo's warning messages in a list instead of printing them to stderr.
-
-    MuJoCo reports each kind of warning once per MjData through this hook.
-    """
-    messages: list[str] = []
-    previous = mujoco.get_mju_user_warning()
-    mujoco.set_mju_user_warning(messages.append)
-    try:
-        yield messages
-    finally:
-        mujoco.set_mju_user_warning(previous)
-
-
-_MAX_CHUNK = 20_000  # steps per compiled chunk (~50 ms)
+    def stop(self, arms: NDArray[np.bool_]) -> None:
+        """Take arms out: at rest at their initial pose, no torque, where they cannot warn."""
+        self.active[arms] = False
+        self.qpos[arms] = self.initial[arms]
+        self.qvel[arms] = 0.0
+        self.data.qacc_warmstart.reshape(self.arms, self.links)[arms] = 0.0
+        self.ctrl[arms] = 0.0
 
 
 @dataclass
@@ -160,7 +264,7 @@ def run_closed_loop(
     substeps: int = 1,
     compiled: bool = True,
 ) -> Recording:
-    """Run ``steps`` control steps from the model's ``initial`` keyframe.
+    """Run ``steps`` control steps of one arm from the model's ``initial`` keyframe.
 
     Args:
         model: Compiled arm model; ``substeps`` of its ``opt.timestep`` make one control step.
@@ -175,7 +279,7 @@ def run_closed_loop(
             libmujoco is found (the numbers are the same either way).
 
     Returns:
-        The recording, trimmed to the steps completed.
+        The recording, trimmed to the steps completed; its ``loop`` says which loop ran.
     """
     data = data or mujoco.MjData(model)
     reset_to_initial(model, data)
@@ -183,22 +287,14 @@ def run_closed_loop(
     buffers = _Buffers.allocate(steps, model.nq, dt)
     controller.reset(data.qpos.copy(), data.qvel.copy())
     law = controller.compiled() if compiled and reference is not None else None
-    if law is not None and not compiled_loop_available():
+    if law is not None and not compiled_loop_enabled():
         law = None
-    if law is not None:
-        warm_up(law, model, data)
+    arms = ArmSet(model, data, [controller], laws=None if law is None else [law], substeps=substeps)
     status, reason = "completed", ""
     start = time.perf_counter()
     try:
         with capture_mujoco_warnings() as warnings:
-            if law is not None and reference is not None:
-                status, reason = _run_compiled(
-                    model, data, law, reference, steps, substeps, buffers, recorders, warnings
-                )
-            else:
-                status, reason = _run_python(
-                    model, data, controller, steps, substeps, buffers, recorders, warnings
-                )
+            status, reason = _run(arms, law, reference, steps, buffers, recorders, warnings)
     except KeyboardInterrupt:
         status = "interrupted"
         reason = f"interrupted by the user at t = {buffers.done * dt:.4f} s"
@@ -219,91 +315,51 @@ def run_closed_loop(
             status=status,
             reason=reason,
             wall_time_s=time.perf_counter() - start,
+            loop=arms.loop,
         )
         for recorder in recorders:
             recorder.finish(recording)
     return recording
 
 
-def _warned(warnings: list[str], t: float) -> str:
-    return f"MuJoCo warned during the step at t = {t:.4f} s: {warnings[0] if warnings else ''}"
-
-
-def _run_python(
-    model: mujoco.MjModel,
-    data: mujoco.MjData,
-    controller: Controller,
+def _run(
+    arms: ArmSet,
+    law: CompiledLaw | None,
+    reference: Trajectory | None,
     steps: int,
-    substeps: int,
     buffers: _Buffers,
     recorders: Sequence[Recorder],
     warnings: list[str],
 ) -> tuple[str, str]:
-    qpos, qvel, ctrl = data.qpos, data.qvel, data.ctrl
-    warning_counts = np.asarray(data.warning.number)
-    warned_before = int(warning_counts.sum())
-    for k in range(steps):
-        t = float(buffers.t[k])
-        buffers.q[k] = qpos
-        buffers.qd[k] = qvel
-        tau = controller.torques(t, buffers.q[k], buffers.qd[k])
-        buffers.tau[k] = tau
-        if not math.isfinite(float(np.sum(tau))):
-            return "diverged", f"controller returned a non-finite torque at t = {t:.4f} s"
-        ctrl[:] = tau
-        for recorder in recorders:
-            if k % recorder.every == 0:
-                recorder.record(_sample(buffers, k, controller.diagnostics()))
-        mujoco.mj_step(model, data, substeps)
-        buffers.done = k + 1
-        if warnings or int(warning_counts.sum()) != warned_before:
-            return "diverged", _warned(warnings, t)
-    return "completed", ""
-
-
-def _run_compiled(
-    model: mujoco.MjModel,
-    data: mujoco.MjData,
-    law: CompiledLaw,
-    reference: Trajectory,
-    steps: int,
-    substeps: int,
-    buffers: _Buffers,
-    recorders: Sequence[Recorder],
-    warnings: list[str],
-) -> tuple[str, str]:
-    v_ref = np.ascontiguousarray(reference.velocity(buffers.t), dtype=float).reshape(steps, 2)
-    diag = np.zeros((steps, law.diagnostics_size))
-    # Return to Python at every recorder stride, and often enough for Ctrl-C to be felt.
-    stride = math.gcd(*[r.every for r in recorders]) if recorders else _MAX_CHUNK
-    stride = min(stride, _MAX_CHUNK)
+    """Step the one arm through ``steps`` rows of ``buffers``, sampling the recorders."""
+    q_rec, qd_rec, tau_rec = buffers.q[None], buffers.qd[None], buffers.tau[None]
+    v_ref = diag = None
+    stride = math.gcd(*[r.every for r in recorders]) if recorders else MAX_ROWS
+    if law is not None and reference is not None:
+        v_ref = np.ascontiguousarray(reference.velocity(buffers.t), dtype=float).reshape(1, -1, 2)
+        diag = np.zeros((1, steps, law.diagnostics_size))
+        # Return to Python at every recorder stride, and often enough for Ctrl-C to be felt.
+        stride = min(stride, MAX_ROWS, max(1, MAX_PHYSICS_STEPS // arms.substeps))
     while buffers.done < steps:
         first = buffers.done
-        done, code = run_chunk(
-            law,
-            model,
-            data,
-            v_ref,
-            first,
-            min(steps, first + stride),
-            substeps,
-            buffers.q,
-            buffers.qd,
-            buffers.tau,
-            diag,
-        )
+        due = [r for r in recorders if first % r.every == 0]
+        last = min(steps, (first // stride + 1) * stride)
+        if due and law is None:  # a controller's diagnostics are read right after their row
+            last = first + 1
+        done, warned = arms.run_rows(first, last, buffers.t, v_ref, q_rec, qd_rec, tau_rec, diag)
         buffers.done = done
-        if first < done:
-            for recorder in recorders:
-                if first % recorder.every == 0:
-                    recorder.record(_sample(buffers, first, law.split_diagnostics(diag[first])))
-        if code == 1:
-            return (
-                "diverged",
-                f"controller returned a non-finite torque at t = {buffers.t[done]:.4f} s",
+        if first < done and due:
+            diagnostics = (
+                arms.controllers[0].diagnostics()
+                if law is None or diag is None
+                else law.split_diagnostics(diag[0, first])
             )
-        if code == 2:
-            return "diverged", _warned(warnings, float(buffers.t[done - 1]))
+            for recorder in due:
+                recorder.record(_sample(buffers, first, diagnostics))
+        if not arms.active[0]:
+            return "diverged", divergence_reason("torque", float(buffers.t[done]))
+        if warned:
+            return "diverged", divergence_reason("warning", float(buffers.t[done - 1]), warnings)
     return "completed", ""
 
 
@@ -316,18 +372,3 @@ def _sample(buffers: _Buffers, k: int, diagnostics: dict[str, FloatArray]) -> Sa
         tau=buffers.tau[k].copy(),
         diagnostics={name: np.array(value) for name, value in diagnostics.items()},
     )
-
-
-@dataclass
-class ListRecorder:
-    """A recorder that keeps every sample in memory (for tests and quick looks)."""
-
-    every: int = 1
-    samples: list[Sample] = field(default_factory=list)
-    finished: Recording | None = None
-
-    def record(self, sample: Sample) -> None:
-        self.samples.append(sample)
-
-    def finish(self, recording: Recording) -> None:
-        self.finished = recording

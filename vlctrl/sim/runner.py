@@ -15,12 +15,13 @@ import numpy as np
 
 from vlctrl.arm.kinematics import tip_position
 from vlctrl.arm.model import compile_mjcf, render_mjcf
-from vlctrl.control.base import Controller
-from vlctrl.control.registry import ControllerContext, make_controller
+from vlctrl.control.base import Controller, ControllerContext
+from vlctrl.control.registry import make_controller
 from vlctrl.references.trajectories import Trajectory, check_reachable, make_trajectory
 from vlctrl.results.metrics import Metrics, compute_metrics
 from vlctrl.scenario.specs import Scenario
-from vlctrl.sim.loop import Recorder, Recording, run_closed_loop
+from vlctrl.sim.loop import run_closed_loop
+from vlctrl.sim.recording import Recorder, Recording
 
 __all__ = ["Prepared", "RunResult", "prepare", "run_scenario"]
 

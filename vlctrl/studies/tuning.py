@@ -33,7 +33,6 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any
 
 from vlctrl.results.metrics import Metrics
 from vlctrl.scenario.gains import GainSpace, gain_space
@@ -46,7 +45,6 @@ __all__ = [
     "TuningResult",
     "TuningRule",
     "format_table",
-    "metrics_from_record",
     "tune",
 ]
 
@@ -83,47 +81,6 @@ class TuningRule:
         )
 
 
-def metrics_from_record(record: dict[str, Any] | None, error: str | None = None) -> Metrics:
-    """A `Metrics` rebuilt from a `vlctrl.results.records.run_record` (None values as NaN).
-
-    A run that raised (``record`` None) becomes status ``"error"`` with the message as reason.
-    """
-    nan = float("nan")
-    if record is None:
-        return Metrics(
-            max_abs_error_mm={"x": nan, "y": nan},
-            rms_error_mm={"x": nan, "y": nan},
-            peak_torque_nm=[nan],
-            rms_torque_nm=[nan],
-            window_s=(nan, nan),
-            samples_in_window=0,
-            diverged=False,
-            status="error",
-            reason=error or "",
-            wall_time_s=0.0,
-        )
-
-    def axes(key: str) -> dict[str, float]:
-        return {k: nan if v is None else float(v) for k, v in record[key].items()}
-
-    def joints(key: str) -> list[float]:
-        return [nan if v is None else float(v) for v in record[key]]
-
-    start, end = record["window_s"]
-    return Metrics(
-        max_abs_error_mm=axes("max_abs_error_mm"),
-        rms_error_mm=axes("rms_error_mm"),
-        peak_torque_nm=joints("peak_torque_nm"),
-        rms_torque_nm=joints("rms_torque_nm"),
-        window_s=(float(start), float(end)),
-        samples_in_window=int(record["samples_in_window"]),
-        diverged=bool(record["diverged"]),
-        status=str(record["status"]),
-        reason=str(record["reason"]),
-        wall_time_s=float(record["wall_time_s"]),
-    )
-
-
 @dataclass(frozen=True)
 class Candidate:
     """One grid point and how it did."""
@@ -134,7 +91,7 @@ class Candidate:
     @classmethod
     def from_sweep(cls, gains: Gains, result: SweepResult) -> Candidate:
         """The candidate ``result`` (from `run_many`) scored."""
-        return cls(gains, metrics_from_record(result.record, result.error))
+        return cls(gains, Metrics.from_record(result.record, result.error))
 
     @property
     def completed(self) -> bool:

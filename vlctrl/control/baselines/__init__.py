@@ -1,7 +1,8 @@
 """The baseline controllers vlctrl compares the paper's with, one module each.
 
-Each module registers its controller in `vlctrl.control.registry.CONTROLLERS`
-when imported (`vlctrl.control.registry` imports them all):
+Each module defines its controller and a factory that builds it from a
+`vlctrl.control.base.ControllerContext`; `vlctrl.control.registry` names the
+factories (and imports a module only when its controller is made):
 
 - `jacobian_transpose`: ``jacobian-transpose``, the paper's tip PI mapped by J^T;
 - `virtual_link_posture`: ``virtual-link-posture``, the paper's law plus a

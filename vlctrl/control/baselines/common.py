@@ -1,4 +1,4 @@
-r"""Pieces the baseline controllers share: inverses, null-space terms, the joint servo, options.
+r"""Pieces the baseline controllers share: the tip's acceleration terms and the joint servo.
 
 All functions are pure and broadcast over leading batch axes: ``q`` is
 ``(..., N)``, a Jacobian ``(..., 2, N)``.
@@ -7,48 +7,16 @@ All functions are pure and broadcast over leading batch axes: ``q`` is
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
-from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from vlctrl.arm.kinematics import absolute_angles
-from vlctrl.control.registry import ControllerContext, check_options
-from vlctrl.errors import ConfigError
 from vlctrl.references.trajectories import SinusoidTrajectory, Trajectory
-from vlctrl.scenario.gains import gain_space
-from vlctrl.scenario.specs import Gains, is_finite_number
 
-__all__ = [
-    "JointServo",
-    "Posture",
-    "damped_inverse",
-    "main_gains",
-    "null_space_posture_torque",
-    "number_option",
-    "reference_acceleration",
-    "resolved_options",
-    "tip_acceleration_bias",
-]
+__all__ = ["JointServo", "reference_acceleration", "tip_acceleration_bias"]
 
 FloatArray = NDArray[np.float64]
-
-
-def damped_inverse(jacobian: ArrayLike, damping: float = 0.0) -> FloatArray:
-    r"""J^T (J J^T + lambda^2 I)^-1 [rad/m], ``(..., N, 2)``; the pseudoinverse J^+ for lambda = 0.
-
-    Args:
-        jacobian: Tip Jacobian J [m/rad], ``(..., 2, N)``.
-        damping: lambda [m].
-    """
-    jac = np.asarray(jacobian, dtype=float)
-    transpose = jac.swapaxes(-1, -2)
-    gram = jac @ transpose
-    if damping:
-        gram = gram + damping**2 * np.eye(2)
-    return transpose @ np.linalg.inv(gram)
 
 
 def tip_acceleration_bias(lengths: ArrayLike, q: ArrayLike, qd: ArrayLike) -> FloatArray:
@@ -84,41 +52,6 @@ def reference_acceleration(reference: Trajectory, t: float) -> FloatArray:
     return (later - earlier) / (t + h - max(t - h, 0.0))
 
 
-@dataclass(frozen=True)
-class Posture:
-    """A joint-space posture term: stiffness towards ``target`` and damping, in the null space.
-
-    Attributes:
-        stiffness: [N m/rad] (for torque-level controllers) or [1/s] (velocity level).
-        damping: [N m s/rad]; torque level only.
-        target: Joint angles held [rad], ``(N,)``: the initial configuration.
-    """
-
-    stiffness: float
-    damping: float
-    target: FloatArray
-
-    @property
-    def active(self) -> bool:
-        """Whether the term does anything."""
-        return self.stiffness != 0.0 or self.damping != 0.0
-
-
-def null_space_posture_torque(
-    jacobian: FloatArray, q: FloatArray, qd: FloatArray, posture: Posture
-) -> FloatArray:
-    r"""(I - J^T J^{+T}) (-k (q - q0) - d q') [N m], ``(..., N)``.
-
-    The projection removes the part of the posture torque that a static tip
-    force would balance, (J^+)^T tau = 0, so the term acts on the arm's
-    self-motion (the redundant direction) and not, statically, on the tip.
-    """
-    wanted = -posture.stiffness * (q - posture.target) - posture.damping * qd
-    pinv = damped_inverse(jacobian)  # (..., N, 2)
-    tip_part = (wanted[..., None, :] @ pinv)[..., 0, :]  # (J^+)^T tau, (..., 2)
-    return wanted - (tip_part[..., None, :] @ jacobian)[..., 0, :]
-
-
 class JointServo:
     r"""A joint-level PI on joint-velocity error, i.e. a PD on the integrated joint target.
 
@@ -147,42 +80,3 @@ class JointServo:
         tau = self.velocity_gain * (velocity_reference - qd) + self.stiffness * (self.target - q)
         self.target = self.target + self.dt * velocity_reference
         return np.asarray(tau, dtype=float)
-
-
-def number_option(
-    options: Mapping[str, Any], key: str, name: str, *, minimum: float = 0.0
-) -> float:
-    """A finite number option >= ``minimum``; ConfigError naming it otherwise."""
-    value = options[key]
-    if not is_finite_number(value):
-        raise ConfigError(f"controller {name}: option {key} must be a finite number, got {value!r}")
-    if value < minimum:
-        raise ConfigError(f"controller {name}: option {key} must be >= {minimum:g}, got {value!r}")
-    return float(value)
-
-
-def resolved_options(
-    context: ControllerContext, defaults: Mapping[str, Any], name: str
-) -> dict[str, float]:
-    """The controller's options with defaults filled in, each checked to be a number >= 0."""
-    options = check_options(context.spec.options, defaults, name)
-    return {key: number_option(options, key, name) for key in options}
-
-
-def main_gains(context: ControllerContext, name: str) -> Gains:
-    """The controller's two main gains (``Gains.kp``, ``Gains.ki``), checked for its gain space.
-
-    A controller without the paper's tip PI has no Table III gains; a scenario
-    built without `vlctrl.scenario.gains.named_gains` (which refuses them) is refused here.
-    """
-    gains = context.spec.gains
-    space = gain_space(name)
-    if gains.name == "paper" and not space.paper_applies:
-        raise ConfigError(
-            f"controller {name} has no 'paper' gains (Table III gives only the tip PI's); "
-            "use the tuned set or give kp and ki"
-        )
-    for value, label in ((gains.kp, space.first), (gains.ki, space.second)):
-        if not math.isfinite(value) or value < 0:
-            raise ConfigError(f"controller {name}: {label} must be finite and >= 0, got {value}")
-    return gains

@@ -14,11 +14,11 @@ from __future__ import annotations
 
 from typing import ClassVar
 
+from vlctrl.control.base import ControllerContext
 from vlctrl.control.baselines.resolved_rate import DEFAULTS as RESOLVED_RATE_DEFAULTS
 from vlctrl.control.baselines.resolved_rate import ResolvedRateController, make_resolved_rate
-from vlctrl.control.registry import CONTROLLERS, ControllerContext
 
-__all__ = ["DampedLeastSquaresController"]
+__all__ = ["DampedLeastSquaresController", "damped_least_squares"]
 
 NAME = "damped-least-squares"
 DEFAULTS = {**RESOLVED_RATE_DEFAULTS, "damping": 0.003}
@@ -30,6 +30,6 @@ class DampedLeastSquaresController(ResolvedRateController):
     name: ClassVar[str] = NAME
 
 
-@CONTROLLERS.register(NAME, "resolved-rate with a damped least-squares inverse (damping option)")
-def _factory(context: ControllerContext) -> ResolvedRateController:
+def damped_least_squares(context: ControllerContext) -> ResolvedRateController:
+    """Resolved-rate with the damped inverse (registered as ``damped-least-squares``)."""
     return make_resolved_rate(context, DEFAULTS, DampedLeastSquaresController)

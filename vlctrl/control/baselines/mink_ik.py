@@ -31,13 +31,12 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike
 
-from vlctrl.control.base import Controller
-from vlctrl.control.baselines.common import FloatArray, main_gains, resolved_options
-from vlctrl.control.registry import CONTROLLERS, ControllerContext
+from vlctrl.control.base import Controller, ControllerContext, FloatArray
+from vlctrl.control.options import main_gains, resolved_options
 from vlctrl.errors import ConfigError
 from vlctrl.references.trajectories import Trajectory
 
-__all__ = ["MinkController", "mink_available", "mink_version"]
+__all__ = ["MinkController", "mink_available", "mink_controller", "mink_version"]
 
 NAME = "mink"
 DEFAULTS = {"ik_rate_hz": 1000.0, "posture_cost": 1e-6, "damping": 1e-12}
@@ -191,8 +190,8 @@ class MinkController(Controller):
         }
 
 
-@CONTROLLERS.register(NAME, "mink differential IK (daqp) into joint targets, joint servo")
-def _factory(context: ControllerContext) -> MinkController:
+def mink_controller(context: ControllerContext) -> MinkController:
+    """The mink differential-IK controller (registered as ``mink``)."""
     if not mink_available():
         raise ConfigError(
             "controller mink needs the optional packages mink and daqp: pip install 'vlctrl[mink]'"

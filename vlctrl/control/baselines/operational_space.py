@@ -27,19 +27,13 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike
 
-from vlctrl.control.base import Controller
-from vlctrl.control.baselines.common import (
-    FloatArray,
-    main_gains,
-    reference_acceleration,
-    resolved_options,
-    tip_acceleration_bias,
-)
-from vlctrl.control.registry import CONTROLLERS, ControllerContext
+from vlctrl.control.base import Controller, ControllerContext, FloatArray
+from vlctrl.control.baselines.common import reference_acceleration, tip_acceleration_bias
+from vlctrl.control.options import main_gains, resolved_options
 from vlctrl.errors import ConfigError, ModelError
 from vlctrl.references.trajectories import Trajectory
 
-__all__ = ["OperationalSpaceController", "model_terms"]
+__all__ = ["OperationalSpaceController", "model_terms", "operational_space"]
 
 NAME = "operational-space"
 DEFAULTS = {
@@ -171,8 +165,8 @@ class OperationalSpaceController(Controller):
         }
 
 
-@CONTROLLERS.register(NAME, "task-space PD + feed-forward through MuJoCo's M and bias forces")
-def _factory(context: ControllerContext) -> OperationalSpaceController:
+def operational_space(context: ControllerContext) -> OperationalSpaceController:
+    """Khatib's operational-space controller (registered as ``operational-space``)."""
     options = resolved_options(context, DEFAULTS, NAME)
     gains = main_gains(context, NAME)
     if options["model_scale"] <= 0:

@@ -21,18 +21,13 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from vlctrl.arm.kinematics import tip_jacobian, tip_position
-from vlctrl.control.base import Controller
-from vlctrl.control.baselines.common import (
-    FloatArray,
-    JointServo,
-    damped_inverse,
-    main_gains,
-    resolved_options,
-)
-from vlctrl.control.registry import CONTROLLERS, ControllerContext
+from vlctrl.control.base import Controller, ControllerContext, FloatArray
+from vlctrl.control.baselines.common import JointServo
+from vlctrl.control.null_space import damped_inverse
+from vlctrl.control.options import main_gains, resolved_options
 from vlctrl.references.trajectories import Trajectory
 
-__all__ = ["ResolvedRateController", "make_resolved_rate"]
+__all__ = ["ResolvedRateController", "make_resolved_rate", "resolved_rate"]
 
 NAME = "resolved-rate"
 DEFAULTS = {"servo_corner": 100.0, "posture_gain": 0.0}
@@ -143,8 +138,6 @@ def make_resolved_rate(
     )
 
 
-@CONTROLLERS.register(
-    NAME, "pseudoinverse joint-velocity reference (feed-forward + position term), joint servo"
-)
-def _factory(context: ControllerContext) -> ResolvedRateController:
+def resolved_rate(context: ControllerContext) -> ResolvedRateController:
+    """The resolved-rate controller (registered as ``resolved-rate``)."""
     return make_resolved_rate(context, DEFAULTS)

@@ -39,10 +39,11 @@ from numpy.typing import NDArray
 from vlctrl.arm.kinematics import reach, tip_jacobian, tip_position, tip_velocity
 from vlctrl.arm.model import build_model, reset_to_initial
 from vlctrl.control.pi import DiscretePI
-from vlctrl.controller import virtual_link_torques
+from vlctrl.control.tip_pi import TipPIController
 from vlctrl.references.trajectories import SinusoidTrajectory, Trajectory, make_trajectory
 from vlctrl.scenario import paper
 from vlctrl.scenario.specs import Scenario
+from vlctrl.sim.runner import prepare
 
 __all__ = [
     "DriftResult",
@@ -139,18 +140,15 @@ def linearise_arm(scenario: Scenario, *, eps: float = 1e-6) -> LinearArm:
 def torque_map(scenario: Scenario, q: FloatArray | None = None) -> FloatArray:
     """d(tau)/dF [m], ``(N, 2)``: the tip-PI controller's map from tip effort to torques at q.
 
-    ``virtual-link`` (and ``virtual-link-posture``): S^T J_v^T (eq. 18);
-    ``jacobian-transpose``: J^T.
+    The very map the scenario's controller runs (`TipPIController.torque_map`:
+    for ``virtual-link`` and ``virtual-link-posture`` S^T J_v^T, eq. 18; for
+    ``jacobian-transpose`` J^T), linearised by `TorqueMap.matrix`.
     """
-    lengths = np.asarray(scenario.arm.lengths)
+    controller = prepare(scenario).controller
+    if not isinstance(controller, TipPIController):
+        raise ValueError(f"{scenario.controller.name} has no tip-PI torque map")
     q_ = np.asarray(scenario.arm.initial_angles if q is None else q, dtype=float)
-    name = scenario.controller.name
-    if name == "jacobian-transpose":
-        return tip_jacobian(lengths, q_).T
-    if name in ("virtual-link", "virtual-link-posture"):
-        split = scenario.controller.resolved_split(scenario.arm.links)
-        return virtual_link_torques(lengths, q_, np.eye(2), split).T
-    raise ValueError(f"{name} has no tip-PI torque map")
+    return controller.torque_map.matrix(q_)
 
 
 # ---------------------------------------------------------------------------

@@ -59,8 +59,13 @@ def _template() -> jinja2.Template:
     return env.get_template("planar_n.xml.j2")
 
 
-def render_mjcf(arm: ArmParams, sim: SimParams | None = None, *, name: str | None = None) -> str:
-    """MJCF text of ``arm`` from the template, with ``sim``'s step and integrator."""
+def render_mjcf(
+    arm: ArmParams, sim: SimParams | None = None, *, name: str | None = None, pi_states: int = 0
+) -> str:
+    """MJCF text of ``arm`` from the template, with ``sim``'s step and integrator.
+
+    ``pi_states`` (0 or 2) adds the continuous PI's integral as activation states.
+    """
     sim = sim or SimParams()
     links = [
         {"length": length, "mass": mass, "inertia": inertia}
@@ -76,6 +81,7 @@ def render_mjcf(arm: ArmParams, sim: SimParams | None = None, *, name: str | Non
         timestep=repr(sim.physics_dt),
         integrator=MJCF_INTEGRATORS[sim.integrator],
         initial=[repr(a) for a in arm.initial_angles],
+        pi_states=pi_states,
     )
 
 

@@ -18,6 +18,8 @@ __all__ = ["COMMANDS", "main"]
 
 # Subcommand modules under vlctrl.cli, in the order `vlctrl --help` lists them.
 COMMANDS = ("run", "model", "tune", "list", "inspect", "bench", "validate", "reproduce")
+# A command's module, where its name would shadow a standard-library module.
+_MODULES = {"inspect": "inspect_log"}
 
 
 class ArgumentParser(argparse.ArgumentParser):
@@ -41,7 +43,7 @@ def build_parser() -> ArgumentParser:
         dest="command", metavar="COMMAND", parser_class=ArgumentParser
     )
     for name in COMMANDS:
-        importlib.import_module(f"vlctrl.cli.{name}").register(subparsers)
+        importlib.import_module(f"vlctrl.cli.{_MODULES.get(name, name)}").register(subparsers)
     return parser
 
 

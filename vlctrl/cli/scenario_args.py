@@ -82,6 +82,12 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
         help="real links in the first of the two links (default 1, or ceil(N/2) "
         "for virtual-virtual)",
     )
+    group.add_argument(
+        "--pi",
+        choices=("tustin", "continuous"),
+        help="the tip-velocity PI: tustin, a digital PI at the control step (default), or "
+        "continuous, the paper's continuous-time PI integrated with the arm",
+    )
     group.add_argument("--gains", metavar="SET", help="named gain set: paper (default) or tuned")
     group.add_argument("--kp", type=float, help="proportional gain on tip-velocity error [N s/m]")
     group.add_argument("--ki", type=float, help="integral gain on tip-velocity error [N/m]")
@@ -148,7 +154,7 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
             raise ConfigError(f"--param expects KEY=VALUE, got {item!r}")
         trajectory.setdefault("params", {})[key.strip()] = _param_value(value.strip())
     controller: dict[str, Any] = {}
-    for key in ("controller", "reduction", "split"):
+    for key in ("controller", "reduction", "split", "pi"):
         value = getattr(args, key)
         if value is not None:
             controller["name" if key == "controller" else key] = value

@@ -98,6 +98,29 @@ class Controller(abc.ABC):
         """Internals of the last `torques` call, for recorders (may be empty)."""
         return {}
 
+    @property
+    def continuous_states(self) -> int:
+        """How many states of its own the controller has in continuous time (0: none).
+
+        Such states (the continuous PI's integral) are integrated by MuJoCo with
+        the arm, as actuator activations, and the law is evaluated at every
+        evaluation of the dynamics (`derivatives`), not once per control step.
+        """
+        return 0
+
+    def derivatives(
+        self, t: float, q: FloatArray, qd: FloatArray, z: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """Torques [N*m] and dz/dt at time ``t`` [s] and state (q, qd, z); pure.
+
+        Only for a controller with `continuous_states` > 0.
+        """
+        raise NotImplementedError(f"{self.name} has no continuous-time states")
+
+    def set_continuous_state(self, z: FloatArray) -> None:
+        """Take the continuous states z (as MuJoCo integrated them) before `torques` is asked."""
+        raise NotImplementedError(f"{self.name} has no continuous-time states")
+
     def compiled(self) -> CompiledLaw | None:
         """The same law for the compiled loop (`vlctrl.sim.compiled`), or None if it has none.
 

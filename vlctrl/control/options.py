@@ -56,6 +56,7 @@ def main_gains(context: ControllerContext, name: str) -> Gains:
     A controller without the paper's tip PI has no Table III gains; a scenario
     built without `vlctrl.scenario.gains.named_gains` (which refuses them) is refused here.
     The gains themselves are finite and >= 0 (`vlctrl.scenario.specs.Gains` checks that).
+    A ``pi`` other than the default is refused for a controller without the tip PI.
     """
     gains = context.spec.gains
     space = gain_space(name)
@@ -63,5 +64,10 @@ def main_gains(context: ControllerContext, name: str) -> Gains:
         raise ConfigError(
             f"controller {name} has no 'paper' gains (Table III gives only the tip PI's); "
             "use the tuned set or give kp and ki"
+        )
+    if context.spec.pi != "tustin" and not space.paper_applies:
+        raise ConfigError(
+            f"controller {name} has no tip-velocity PI, so pi = {context.spec.pi!r} does not "
+            "apply to it (it does to virtual-link, jacobian-transpose, virtual-link-posture)"
         )
     return gains

@@ -1,16 +1,24 @@
-"""The PI corrector of Fig. 8, built with python-control and run per axis.
+"""The PI corrector of Fig. 8, run per axis, in two forms: digital (Tustin) and continuous.
 
-Section IV: e = v_ref - v_tip, F = Kp*e + Ki*integral(e dt). The transfer
-function Kp + Ki/s is discretised at the control step with the bilinear
-(Tustin) rule by `control.c2d`; the discrete filter is then run in the
-realisation whose state is the running integral of the error, so that the state
-logged as "integral" is in metres, not in a realisation's arbitrary units.
+Section IV: e = v_ref - v_tip, F = Kp*e + Ki*integral(e dt).
+
+- `DiscretePI` (``pi = "tustin"``, the default): the transfer function
+  Kp + Ki/s discretised at the control step with the bilinear (Tustin) rule by
+  `control.c2d`, run in the realisation whose state is the running integral of
+  the error (so that the state logged as "integral" is in metres, not in a
+  realisation's arbitrary units), its output held over the step: what a
+  digital controller at 10 kHz runs.
+- `ContinuousPI` (``pi = "continuous"``): the PI as the paper's bond-graph
+  simulation runs it, its integral a state of the closed loop.
+
+Both give F = d*e + g*x with x the integral state; they differ in d, g and in
+who advances x (`integral_step`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -25,7 +33,7 @@ if TYPE_CHECKING:
 # python-control is imported where it is used: it costs ~2 s (scipy.signal, pyplot), which
 # commands that run nothing (list, model, inspect) should not pay.
 
-__all__ = ["DiscretePI", "pi_transfer_function", "tip_pi_for"]
+__all__ = ["PI", "ContinuousPI", "DiscretePI", "pi_transfer_function", "tip_pi_for"]
 
 
 def pi_transfer_function(kp: float, ki: float) -> control.TransferFunction:
@@ -55,6 +63,7 @@ class DiscretePI:
     dt: float
     direct: float
     integral_gain: float
+    continuous: ClassVar[bool] = False
 
     @classmethod
     def from_gains(cls, kp: float, ki: float, dt: float) -> DiscretePI:
@@ -100,6 +109,60 @@ class DiscretePI:
         )
 
 
-def tip_pi_for(spec: ControllerSpec, dt: float) -> DiscretePI:
-    """The PI a tip-PI controller of ``spec`` runs at control step ``dt`` [s]."""
+@dataclass(frozen=True)
+class ContinuousPI:
+    r"""Kp + Ki/s in continuous time, as the paper simulates Fig. 8: F = Kp e + Ki x, x' = e.
+
+    The integral x is a state of the closed loop that MuJoCo's integrator
+    advances with the arm (`vlctrl.sim.loop`), and the law is evaluated at
+    every evaluation of the dynamics (each RK4 stage): no sampling, no hold.
+    The controller itself never advances x (`integral_step` is 0); every
+    reference starts at the tip, so x equals the tip-position error.
+
+    Attributes:
+        kp: Proportional gain [N/(m/s)].
+        ki: Integral gain [N/m].
+        dt: Control step [s] (at which the run is recorded; the PI does not sample).
+    """
+
+    kp: float
+    ki: float
+    dt: float
+    continuous: ClassVar[bool] = True
+
+    @property
+    def direct(self) -> float:
+        """The gain on the error itself [N/(m/s)]: Kp."""
+        return self.kp
+
+    @property
+    def integral_gain(self) -> float:
+        """The gain on the integral state [N/m]: Ki."""
+        return self.ki
+
+    @property
+    def integral_step(self) -> float:
+        """0: MuJoCo, not the controller, integrates x."""
+        return 0.0
+
+    def output(self, error: ArrayLike, integral: ArrayLike) -> NDArray[np.float64]:
+        """F = Kp e + Ki x [N], for error e [m/s] and integral state x [m], any shape."""
+        return self.kp * np.asarray(error) + self.ki * np.asarray(integral)
+
+    def advance(self, integral: ArrayLike, error: ArrayLike) -> NDArray[np.float64]:
+        """The integral unchanged: it is the closed loop's state, integrated by MuJoCo."""
+        return np.asarray(integral, dtype=float)
+
+    def parameters(self) -> dict[str, float | str]:
+        """The PI's settings as plain values, for results files."""
+        return {"kp": self.kp, "ki": self.ki, "pi_discretisation": "continuous"}
+
+
+PI = DiscretePI | ContinuousPI
+
+
+def tip_pi_for(spec: ControllerSpec, dt: float) -> PI:
+    """The PI a tip-PI controller of ``spec`` runs (``spec.pi``) at control step ``dt`` [s]."""
+    if spec.pi == "continuous":
+        return ContinuousPI(spec.gains.kp, spec.gains.ki, dt)
     return DiscretePI.from_gains(spec.gains.kp, spec.gains.ki, dt)

@@ -29,7 +29,7 @@ from numpy.typing import ArrayLike
 from vlctrl.arm.kinematics import tip_jacobian, tip_velocity
 from vlctrl.control.base import CompiledLaw, Controller, FloatArray
 from vlctrl.control.null_space import Posture, null_space_posture_torque
-from vlctrl.control.pi import DiscretePI
+from vlctrl.control.pi import PI
 from vlctrl.references.trajectories import Trajectory
 
 __all__ = [
@@ -134,7 +134,7 @@ class TipPIController(Controller):
         name: str,
         torque_map: TorqueMap,
         reference: Trajectory,
-        pi: DiscretePI,
+        pi: PI,
         posture: Posture | None = None,
     ) -> None:
         self.name = name  # type: ignore[misc]  # the instance names its registered kind
@@ -143,11 +143,13 @@ class TipPIController(Controller):
         self.reference = reference
         self.pi = pi
         self.posture = posture if posture is not None and posture.active else None
+        self.initial_integral = np.zeros(2)
         self._integral = np.zeros(2)
         self._last: _LastStep | None = None
 
     def reset(self, q: FloatArray, qd: FloatArray) -> None:
-        self._integral = np.zeros((*np.shape(q)[:-1], 2))
+        """Start the PI's integral at `initial_integral` (zero unless an analysis sets it) [m]."""
+        self._integral = np.broadcast_to(self.initial_integral, (*np.shape(q)[:-1], 2)).copy()
         self._last = None
 
     def tip_force(self, t: float, q: FloatArray, qd: FloatArray) -> FloatArray:
@@ -159,11 +161,29 @@ class TipPIController(Controller):
         return force
 
     def torques(self, t: float, q: FloatArray, qd: FloatArray) -> FloatArray:
-        tau = self.torque_map.torques(q, self.tip_force(t, q, qd))
+        return self._torques(q, qd, self.tip_force(t, q, qd))
+
+    def _torques(self, q: FloatArray, qd: FloatArray, force: FloatArray) -> FloatArray:
+        tau = self.torque_map.torques(q, force)
         if self.posture is not None:
             jacobian = tip_jacobian(self.lengths, q)
             tau = tau + null_space_posture_torque(jacobian, q, qd, self.posture)
         return tau
+
+    @property
+    def continuous_states(self) -> int:
+        """2 (the integral of the tip-velocity error in x and y) for the continuous PI."""
+        return 2 if self.pi.continuous else 0
+
+    def derivatives(
+        self, t: float, q: FloatArray, qd: FloatArray, z: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """Fig. 8 in continuous time: tau = M(q) (Kp e + Ki z), z' = e [m/s]."""
+        tip_velocity_error = self.reference.velocity(t) - tip_velocity(self.lengths, q, qd)
+        return self._torques(q, qd, self.pi.output(tip_velocity_error, z)), tip_velocity_error
+
+    def set_continuous_state(self, z: FloatArray) -> None:
+        self._integral = np.array(z, dtype=float)
 
     def diagnostics(self) -> dict[str, FloatArray]:
         if self._last is None:
@@ -188,7 +208,7 @@ class TipPIController(Controller):
 
 
 def tip_pi_compiled_law(
-    torque_map: TorqueMap, pi: DiscretePI, posture: Posture | None, integral: FloatArray
+    torque_map: TorqueMap, pi: PI, posture: Posture | None, integral: FloatArray
 ) -> CompiledLaw:
     """The arrays `vlctrl.control.kernels.tip_pi_law` runs for one arm, from its map, PI, posture.
 

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from dataclasses import asdict
 from typing import Any
 
 import mujoco
 import numpy as np
 
 from vlctrl.results.metrics import Metrics
+from vlctrl.results.outputs import json_safe
 from vlctrl.scenario.specs import Scenario
 
 __all__ = ["describe_scenario", "run_record", "versions"]
@@ -45,10 +47,12 @@ def run_record(
         "lengths_m": list(scenario.arm.lengths),
         "plane": scenario.arm.plane,
         "gains": {"kp": gains.kp, "ki": gains.ki, "name": gains.name},
+        "pi": scenario.controller.pi,
         "dt_s": scenario.sim.dt,
         "substeps": scenario.sim.substeps,
         "integrator": scenario.sim.integrator,
         "duration_s": scenario.sim.duration,
+        "conditions": json_safe(asdict(scenario.conditions)),
         **metrics.to_json(),
         "versions": versions(),
     }
@@ -59,8 +63,9 @@ def describe_scenario(scenario: Scenario) -> str:
     from vlctrl.scenario.gains import describe_gains
 
     s, gains = scenario, scenario.controller.gains
+    pi = "continuous PI, " if s.controller.pi == "continuous" else ""
     return (
         f"{s.controller.name} on {s.trajectory.name}, {s.arm.links} links ({s.arm.plane} plane), "
-        f"gains {gains.name} ({describe_gains(s.controller.name, gains)}), {s.sim.duration:g} s at "
-        f"dt={s.sim.dt:g} s ({s.sim.integrator})"
+        f"{pi}gains {gains.name} ({describe_gains(s.controller.name, gains)}), "
+        f"{s.sim.duration:g} s at dt={s.sim.dt:g} s ({s.sim.integrator})"
     )

@@ -26,6 +26,7 @@ from vlctrl.scenario import paper
 from vlctrl.scenario.gains import named_gains, paper_gains_apply
 from vlctrl.scenario.specs import (
     ArmParams,
+    Conditions,
     ControllerSpec,
     Gains,
     Scenario,
@@ -75,7 +76,7 @@ def load_scenario_file(path: str | Path) -> dict[str, Any]:
     return data
 
 
-_SECTIONS = {"arm", "trajectory", "controller", "sim", "name"}
+_SECTIONS = {"arm", "trajectory", "controller", "sim", "name", "conditions"}
 
 
 def scenario_from_mapping(data: Mapping[str, Any], *, source: str = "scenario") -> Scenario:
@@ -97,6 +98,7 @@ def scenario_from_mapping(data: Mapping[str, Any], *, source: str = "scenario") 
     trajectory = _trajectory_from(_section(data, "trajectory", source), f"{source}: [trajectory]")
     controller = _controller_from(_section(data, "controller", source), f"{source}: [controller]")
     sim = _sim_from(_section(data, "sim", source), f"{source}: [sim]")
+    conditions = _conditions_from(_section(data, "conditions", source), f"{source}: [conditions]")
     return _built(
         lambda: Scenario(
             arm=arm,
@@ -104,6 +106,7 @@ def scenario_from_mapping(data: Mapping[str, Any], *, source: str = "scenario") 
             controller=controller,
             sim=sim,
             name=data.get("name", "run"),
+            conditions=conditions,
         ),
         f"{source}:",
     )
@@ -120,6 +123,11 @@ def scenario_to_mapping(scenario: Scenario) -> dict[str, Any]:
         del out["controller"]["split"]
     start, end = scenario.sim.window
     out["sim"]["window"] = [start] if end is None else [start, end]
+    conditions = out["conditions"]
+    for key in ("torque_limit_nm", "tip_force_n", "tip_force_window_s"):
+        conditions[key] = list(conditions[key])
+    if conditions["speed_rad_s"] is None:
+        del conditions["speed_rad_s"]  # TOML has no null: absent means the trajectory's own
     return out
 
 
@@ -206,7 +214,7 @@ def _gains_from(data: Any, controller: str, where: str) -> Gains:
 
 
 def _controller_from(data: Mapping[str, Any], where: str) -> ControllerSpec:
-    _check_keys(data, {"name", "gains", "reduction", "split", "options"}, where)
+    _check_keys(data, {"name", "gains", "reduction", "split", "options", "pi"}, where)
     name = data.get("name", "virtual-link")
     names = controller_names()
     if name not in names:
@@ -219,6 +227,7 @@ def _controller_from(data: Mapping[str, Any], where: str) -> ControllerSpec:
             reduction=data.get("reduction", "real-virtual"),
             split=data.get("split"),
             options=data.get("options", {}),
+            pi=data.get("pi", "tustin"),
         ),
         where,
     )
@@ -247,3 +256,12 @@ def _sim_from(data: Mapping[str, Any], where: str) -> SimParams:
             )
         values["window"] = (window[0], window[1] if len(window) == 2 else None)
     return _built(lambda: SimParams(**values), where)
+
+
+def _conditions_from(data: Mapping[str, Any], where: str) -> Conditions:
+    _check_keys(data, {f.name for f in fields(Conditions)}, where)
+    values = dict(data)
+    limit = values.get("torque_limit_nm")
+    if limit is not None and not (isinstance(limit, Sequence) and not isinstance(limit, str)):
+        values["torque_limit_nm"] = (limit,)
+    return _built(lambda: Conditions(**values), where)

@@ -23,9 +23,11 @@ from vlctrl.scenario import paper
 
 __all__ = [
     "INTEGRATORS",
+    "PIS",
     "PLANES",
     "REDUCTIONS",
     "ArmParams",
+    "Conditions",
     "ControllerSpec",
     "Gains",
     "Scenario",
@@ -41,6 +43,7 @@ __all__ = [
 PLANES = ("horizontal", "vertical")
 INTEGRATORS = ("euler", "implicitfast", "implicit", "rk4")
 REDUCTIONS = ("real-virtual", "virtual-virtual")
+PIS = ("tustin", "continuous")
 
 
 def is_finite_number(value: Any) -> bool:
@@ -212,6 +215,11 @@ class ControllerSpec:
         split: How many real links form the first of the two links; ``None``
             means 1 for real-virtual and ceil(N/2) for virtual-virtual.
         options: Controller-specific extra settings (plain values).
+        pi: How the tip-velocity PI runs, for the controllers built on it:
+            ``"tustin"``, a digital PI sampled every control step with the torque
+            held (the default), or ``"continuous"``, the paper's continuous-time
+            PI, its integral a state that MuJoCo's integrator advances with the
+            arm (`vlctrl.control.pi`).
     """
 
     name: str = "virtual-link"
@@ -219,6 +227,7 @@ class ControllerSpec:
     reduction: str = "real-virtual"
     split: int | None = None
     options: Mapping[str, Any] = field(default_factory=dict)
+    pi: str = "tustin"
 
     def __post_init__(self) -> None:
         _name(self.name, "controller name")
@@ -234,6 +243,7 @@ class ControllerSpec:
         if not isinstance(self.options, Mapping):
             raise ConfigError(f"options must be a table, got {self.options!r}")
         _set(self, "options", dict(self.options))
+        _one_of(self.pi, PIS, "pi")
 
     def resolved_split(self, links: int) -> int:
         """The split actually used for an arm of ``links`` links."""
@@ -328,6 +338,77 @@ class SimParams:
 
 
 @dataclass(frozen=True)
+class Conditions:
+    """What a run meets beyond the nominal arm: load, sensing, actuation, disturbances, speed.
+
+    All default to the nominal run (Table III's arm, perfect sensing, unlimited
+    torque, no delay, no friction, no push, the trajectory's own speed).
+
+    Attributes:
+        payload_kg: A point mass rigidly fixed at the tip [kg], in the plant
+            only: model-based controllers keep the nominal model.
+        noise_q_rad: Standard deviation of zero-mean Gaussian noise on the joint
+            angles the controller sees [rad] (not on the plant, not on the metrics).
+        noise_qd_rad_s: The same on the joint rates [rad/s].
+        seed: Seed of the noise (numpy's Generator, one per run).
+        torque_limit_nm: Actuator saturation [N m], empty for none, one value
+            for every joint or one per joint (MuJoCo's ctrlrange).
+        delay_steps: The controller sees the state this many control steps late.
+        friction_nm: Coulomb friction at every joint [N m] (MuJoCo's frictionloss).
+        tip_force_n: An external force at the tip [N], (Fx, Fy), applied over
+            ``tip_force_window_s`` (MuJoCo's xfrc_applied).
+        tip_force_window_s: (start, end) of the push [s].
+        speed_rad_s: The reference's base angular rate [rad/s] (the circle's
+            omega, the eight's 4 pi f0, the knot's b with a = b/2); None keeps
+            the trajectory's own (Table III's 10 rad/s by default).
+    """
+
+    payload_kg: float = 0.0
+    noise_q_rad: float = 0.0
+    noise_qd_rad_s: float = 0.0
+    seed: int = 0
+    torque_limit_nm: tuple[float, ...] = ()
+    delay_steps: int = 0
+    friction_nm: float = 0.0
+    tip_force_n: tuple[float, float] = (0.0, 0.0)
+    tip_force_window_s: tuple[float, float] = (0.0, 0.0)
+    speed_rad_s: float | None = None
+
+    def __post_init__(self) -> None:
+        for key in ("payload_kg", "noise_q_rad", "noise_qd_rad_s", "friction_nm"):
+            _set(self, key, non_negative(getattr(self, key), key))
+        for key in ("seed", "delay_steps"):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ConfigError(f"{key} must be a non-negative integer, got {value!r}")
+        _set(self, "torque_limit_nm", _floats(self.torque_limit_nm, "torque_limit_nm", positive))
+        force = _floats(self.tip_force_n, "tip_force_n", finite)
+        window = _floats(self.tip_force_window_s, "tip_force_window_s", non_negative)
+        if len(force) != 2:
+            raise ConfigError(f"tip_force_n must be [Fx, Fy] in N, got {list(force)}")
+        if len(window) != 2 or window[0] > window[1]:
+            raise ConfigError(
+                "tip_force_window_s must be [start, end] in s with start <= end, "
+                f"got {list(window)}"
+            )
+        _set(self, "tip_force_n", force)
+        _set(self, "tip_force_window_s", window)
+        if self.speed_rad_s is not None:
+            _set(self, "speed_rad_s", positive(self.speed_rad_s, "speed_rad_s"))
+
+    @property
+    def pushes(self) -> bool:
+        """Whether a tip force acts at some time."""
+        start, end = self.tip_force_window_s
+        return end > start and any(f != 0.0 for f in self.tip_force_n)
+
+    @property
+    def noisy(self) -> bool:
+        """Whether the controller's view of the state is noisy."""
+        return self.noise_q_rad > 0.0 or self.noise_qd_rad_s > 0.0
+
+
+@dataclass(frozen=True)
 class Scenario:
     """Everything one closed-loop run depends on.
 
@@ -339,6 +420,7 @@ class Scenario:
     controller: ControllerSpec = field(default_factory=ControllerSpec)
     sim: SimParams = field(default_factory=SimParams)
     name: str = "run"
+    conditions: Conditions = field(default_factory=Conditions)
 
     def __post_init__(self) -> None:
         for key, kind in (
@@ -346,6 +428,7 @@ class Scenario:
             ("trajectory", TrajectorySpec),
             ("controller", ControllerSpec),
             ("sim", SimParams),
+            ("conditions", Conditions),
         ):
             if not isinstance(getattr(self, key), kind):
                 raise ConfigError(f"{key} must be a {kind.__name__}, got {getattr(self, key)!r}")
@@ -356,6 +439,11 @@ class Scenario:
             raise ConfigError(f"split must be an integer in 1..{links - 1}, got {split!r}")
         if split is None and self.controller.reduction == "virtual-virtual" and links < 3:
             raise ConfigError("the virtual-virtual reduction needs at least 3 links")
+        limits = self.conditions.torque_limit_nm
+        if len(limits) not in (0, 1, links):
+            raise ConfigError(
+                f"torque_limit_nm has {len(limits)} values but the arm has {links} links"
+            )
 
     def with_gains(self, gains: Gains) -> Scenario:
         """The same scenario with other gains."""

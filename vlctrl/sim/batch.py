@@ -44,6 +44,7 @@ and numbers are exactly a single run's.
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -165,6 +166,7 @@ def combined_model(mjcfs: Sequence[str]) -> mujoco.MjModel:
     spec.option.gravity = first.option.gravity
     spec.option.disableflags = first.option.disableflags | mujoco.mjtDisableBit.mjDSBL_AUTORESET
     spec.option.enableflags = first.option.enableflags
+    spec.nuserdata = first.nuserdata  # the continuous PI's callback mark (0 otherwise)
     for index, mjcf in enumerate(mjcfs):
         child = mujoco.MjSpec.from_string(mjcf)
         if _options(child) != _options(first):
@@ -179,12 +181,13 @@ def combined_model(mjcfs: Sequence[str]) -> mujoco.MjModel:
     if not _has_constraints(model):
         model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
     links = model.nq // len(mjcfs)
+    actuators = model.nu // len(mjcfs)
     for index in range(len(mjcfs)):
         for joint in range(links):
             name = f"arm{index}_joint{joint + 1}"
             if model.joint(name).qposadr[0] != index * links + joint:
                 raise ConfigError(f"combined model: joint {name} is not where the batch expects")
-            if model.actuator(f"arm{index}_motor{joint + 1}").id != index * links + joint:
+            if model.actuator(f"arm{index}_motor{joint + 1}").id != index * actuators + joint:
                 raise ConfigError(f"combined model: motor of {name} is not where expected")
     return model
 
@@ -234,6 +237,7 @@ class _Shard:
             substeps=first.sim.substeps,
             isolate=True,
             stacked=stacked,
+            references=[p.reference for p in prepared],
         )
         self.stop_step = np.full(arms, self.steps, dtype=np.int64)
         self.scores = MetricsAccumulator(
@@ -386,10 +390,11 @@ def run_batch(
     if not use_laws:
         parts = [np.arange(len(prepared))]
     shards: list[_Shard] = []
-    with capture_mujoco_warnings():
+    with capture_mujoco_warnings(), contextlib.ExitStack() as callbacks:
         for part in parts:
             subset = [prepared[b] for b in part]
             shards.append(_Shard(subset, [fast[b] for b in part] if use_laws else None))
+            callbacks.enter_context(shards[-1].arms.callback())
         shards[0].warm_up()
         start = time.perf_counter()  # as a single run's wall time: the loop alone
         if len(shards) == 1:

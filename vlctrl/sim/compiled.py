@@ -11,6 +11,20 @@ run) or many arms side by side in one combined model (a batch,
 `vlctrl.sim.batch`); `vlctrl.sim.loop` drives it, and holds its numbers to the
 Python loop's (tests/test_compiled.py).
 
+The continuous PI (`vlctrl.control.pi.ContinuousPI`) must be evaluated at
+every evaluation of the dynamics, i.e. at each RK4 stage, which MuJoCo allows
+only through its control callback ``mjcb_control`` (called inside
+``mj_forward`` after the state-dependent quantities and before actuation;
+``mj_step1``/``mj_step2`` do not serve RK4). `control_callback` is that
+callback, compiled: a numba ``cfunc`` that MuJoCo calls directly, without the
+GIL. It finds the run a MjData belongs to through the MjData's ``userdata``
+(`CALLBACK_MARK` and the address of a `CallbackContext`'s array), which it
+reads, like the time, through MuJoCo's public ``mj_getState``; a MjData
+without that mark (anyone else's) is left alone. At each call it sets every
+active arm's motor torques from the law at the stage's time and state, and
+the controls of the PI's integrator actuators to the tip-velocity error, which
+MuJoCo integrates into their activations with the arm.
+
 The loop is cached on disk by numba (``cache=True``), so only the first run on
 a machine pays its compilation. libmujoco is loaded into LLVM's symbol table
 when this module is imported, before numba links (or loads from its cache)
@@ -19,20 +33,33 @@ the loop that calls it.
 
 from __future__ import annotations
 
+import contextlib
 import glob
 import os
+import threading
+from collections.abc import Iterator
 from functools import lru_cache
+from typing import Any
 
 import llvmlite.binding
 import mujoco
 import numba
 import numpy as np
 from numba import types
+from numba.extending import intrinsic
+from numpy.typing import NDArray
 
 from vlctrl.arm.model import MJ_MAXVAL
 from vlctrl.control.kernels import tip_pi_law
 
-__all__ = ["compiled_loop_available", "run_law_rows"]
+__all__ = [
+    "CALLBACK_MARK",
+    "CallbackContext",
+    "compiled_callback_installed",
+    "compiled_loop_available",
+    "control_callback",
+    "run_law_rows",
+]
 
 
 def _find_libmujoco() -> str | None:
@@ -60,8 +87,109 @@ def compiled_loop_available() -> bool:
 
 _load_libmujoco()  # before numba links (or loads from its cache) the loop below
 
-# mj_step(const mjModel*, mjData*), resolved by name in libmujoco; pointers passed as intp.
-_mj_step = types.ExternalFunction("mj_step", types.void(types.intp, types.intp))
+# MuJoCo's C API, resolved by name in libmujoco; pointers passed as intp.
+# (typed Any: they are called inside compiled code, where numba, not mypy, checks them)
+_mj_step: Any = types.ExternalFunction("mj_step", types.void(types.intp, types.intp))
+_mj_stateSize: Any = types.ExternalFunction("mj_stateSize", types.intc(types.intp, types.intc))
+_mj_getState: Any = types.ExternalFunction(
+    "mj_getState", types.void(types.intp, types.intp, types.intp, types.intc)
+)
+_STATE_TIME = int(mujoco.mjtState.mjSTATE_TIME)
+_STATE_USERDATA = int(mujoco.mjtState.mjSTATE_USERDATA)
+
+CALLBACK_MARK = 7.0e13 + 1753.0  # userdata[0] of a MjData whose run `control_callback` serves
+
+# A CallbackContext's array: sizes, the row being stepped, and the addresses of the arrays.
+(
+    _ARMS,
+    _LINKS,
+    _NU,
+    _STAGES,
+    _HALF_STEP,
+    _ROW,
+    _ROW_TIME,
+    _FIRST,
+    _PARAMS,
+    _NPARAMS,
+    _STATE,
+    _NSTATE,
+    _QPOS,
+    _QVEL,
+    _ACT,
+    _CTRL,
+    _VREF,
+    _VROWS,
+    _ACTIVE,
+    _TAU,
+    _DIAG,
+    _NDIAG,
+) = range(22)
+_CONTEXT_SIZE = 22
+
+
+def _pointer_cast(kind: Any) -> Any:
+    """An intrinsic turning an integer address into a ``kind*`` (numba has no cast for it)."""
+
+    def cast(typingctx: Any, address: Any) -> Any:  # pragma: no cover - compiled
+        pointer = types.CPointer(kind)
+        sig = pointer(types.intp)
+
+        def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+            return builder.inttoptr(args[0], context.get_value_type(pointer))
+
+        return sig, codegen
+
+    cast.__name__ = f"to_{kind}_pointer"
+    return intrinsic(cast)
+
+
+_float_pointer = _pointer_cast(types.float64)
+_bool_pointer = _pointer_cast(types.boolean)
+
+
+@numba.njit(cache=True)
+def _floats(ctx, slot, shape):  # pragma: no cover - compiled
+    return numba.carray(_float_pointer(np.intp(ctx[slot])), shape)
+
+
+@numba.cfunc(types.void(types.intp, types.intp), cache=True)
+def control_callback(model_ptr, data_ptr):  # pragma: no cover - compiled, called by MuJoCo
+    """MuJoCo's ``mjcb_control``: the continuous law of every active arm at this stage."""
+    if _mj_stateSize(model_ptr, _STATE_USERDATA) < 2:
+        return
+    head = np.empty(2)
+    _mj_getState(model_ptr, data_ptr, head.ctypes.data, _STATE_USERDATA)
+    if head[0] != CALLBACK_MARK:
+        return
+    ctx = numba.carray(_float_pointer(np.intp(head[1])), (_CONTEXT_SIZE,))
+    clock = np.empty(1)
+    _mj_getState(model_ptr, data_ptr, clock.ctypes.data, _STATE_TIME)
+    arms, links, nu = int(ctx[_ARMS]), int(ctx[_LINKS]), int(ctx[_NU])
+    stages = int(ctx[_STAGES])  # half physics steps per control step
+    stage = int(np.round((clock[0] - ctx[_ROW_TIME]) / ctx[_HALF_STEP]))
+    stage = min(max(stage, 0), stages)
+    index = (int(ctx[_ROW]) - int(ctx[_FIRST])) * stages + stage
+    params = _floats(ctx, _PARAMS, (arms, int(ctx[_NPARAMS])))
+    state = _floats(ctx, _STATE, (arms, int(ctx[_NSTATE])))
+    qpos = _floats(ctx, _QPOS, (arms, links))
+    qvel = _floats(ctx, _QVEL, (arms, links))
+    act = _floats(ctx, _ACT, (arms, 2))
+    ctrl = _floats(ctx, _CTRL, (arms, nu))
+    v_ref = _floats(ctx, _VREF, (arms, int(ctx[_VROWS]), 2))
+    active = numba.carray(_bool_pointer(np.intp(ctx[_ACTIVE])), (arms,))
+    tau = _floats(ctx, _TAU, (arms, links))
+    diag = _floats(ctx, _DIAG, (arms, int(ctx[_NDIAG])))
+    for b in range(arms):
+        if not active[b]:
+            continue
+        law_state = state[b]
+        law_state[0] = act[b, 0]
+        law_state[1] = act[b, 1]
+        tip_pi_law(params[b], law_state, v_ref[b, index], qpos[b], qvel[b], tau[b], diag[b])
+        for i in range(links):
+            ctrl[b, i] = tau[b, i]
+        ctrl[b, links] = law_state[2]  # the integrators' act' = the tip-velocity error
+        ctrl[b, links + 1] = law_state[3]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -87,6 +215,9 @@ def run_law_rows(  # pragma: no cover - compiled
     qd_rec,
     tau_rec,
     diag_rec,
+    act,
+    context,
+    t,
 ):
     """Rows ``first``..``last``-1 for every active arm: the law, then ``substeps`` mj_steps.
 
@@ -104,6 +235,12 @@ def run_law_rows(  # pragma: no cover - compiled
     torque, where it cannot make MuJoCo warn. Without ``isolate`` (one arm) the
     torque is applied and MuJoCo's warning stops the run.
 
+    For the continuous PI, ``act`` ``(B, 2)`` holds the integral states MuJoCo
+    integrates, copied into the law's state before each row (the law then
+    gives the row's torque at t_j, as `control_callback` does at the step's
+    first stage), and ``context`` is the `CallbackContext` array, told the row
+    and its time ``t[j]``; otherwise both are empty.
+
     Returns:
         ``(rows done, warned)``: stops after the row in which MuJoCo warned,
         or before a row no arm is active in.
@@ -112,6 +249,7 @@ def run_law_rows(  # pragma: no cover - compiled
     for w in range(warnings.shape[0]):
         warned_before += warnings[w]
     arms, links = qpos.shape
+    continuous = context.shape[0] > 0
     for j in range(first, last):
         running = 0
         for b in range(arms):
@@ -120,6 +258,9 @@ def run_law_rows(  # pragma: no cover - compiled
             for i in range(links):
                 q_rec[b, j, i] = qpos[b, i]
                 qd_rec[b, j, i] = qvel[b, i]
+            if continuous:
+                state[b, 0] = act[b, 0]
+                state[b, 1] = act[b, 1]
             tip_pi_law(
                 params[b], state[b], v_ref[b, j], q_rec[b, j], qd_rec[b, j], tau_rec[b, j],
                 diag_rec[b, j],
@@ -143,6 +284,9 @@ def run_law_rows(  # pragma: no cover - compiled
                 ctrl[b, i] = tau_rec[b, j, i]
         if running == 0:
             return j, False
+        if continuous:
+            context[_ROW] = j
+            context[_ROW_TIME] = t[j]
         for _ in range(substeps):
             _mj_step(model_ptr, data_ptr)
         warned = 0
@@ -151,3 +295,100 @@ def run_law_rows(  # pragma: no cover - compiled
         if warned != warned_before:
             return j + 1, True
     return last, False
+
+
+class CallbackContext:
+    """What `control_callback` needs of a run: the arms' arrays, and the reference per stage.
+
+    Arm b's law runs on ``params[b]``/``state[b]`` (the loop's own), its state
+    and controls are views of the MjData; the reference tip velocity is a table
+    of every half physics step of the rows being stepped, `set_reference`.
+
+    Args:
+        data: The MjData (its userdata is marked here).
+        params, state: The laws' arrays, ``(B, P)`` and ``(B, S)``.
+        qpos, qvel, act, ctrl: Views of the MjData, ``(B, N)``, ``(B, N)``, ``(B, 2)``, ``(B, nu)``.
+        active: Which arms run, ``(B,)`` bool.
+        diagnostics: Width of a law's diagnostics row.
+        substeps: MuJoCo steps per control step.
+        physics_dt: MuJoCo's timestep [s].
+    """
+
+    def __init__(
+        self,
+        data: mujoco.MjData,
+        params: NDArray[np.float64],
+        state: NDArray[np.float64],
+        qpos: NDArray[np.float64],
+        qvel: NDArray[np.float64],
+        act: NDArray[np.float64],
+        ctrl: NDArray[np.float64],
+        active: NDArray[np.bool_],
+        diagnostics: int,
+        substeps: int,
+        physics_dt: float,
+    ) -> None:
+        arms, links = qpos.shape
+        self.stages = 2 * substeps
+        self.tau = np.zeros((arms, links))
+        self.diag = np.zeros((arms, max(diagnostics, 1)))
+        self.v_ref = np.zeros((arms, 1, 2))
+        self.array = np.zeros(_CONTEXT_SIZE)
+        self._keep = (params, state, qpos, qvel, act, ctrl, active)
+        a = self.array
+        a[_ARMS], a[_LINKS], a[_NU] = arms, links, ctrl.shape[1]
+        a[_STAGES], a[_HALF_STEP] = self.stages, physics_dt / 2
+        a[_NPARAMS], a[_NSTATE], a[_NDIAG] = params.shape[1], state.shape[1], self.diag.shape[1]
+        for slot, array in (
+            (_PARAMS, params),
+            (_STATE, state),
+            (_QPOS, qpos),
+            (_QVEL, qvel),
+            (_ACT, act),
+            (_CTRL, ctrl),
+            (_ACTIVE, active),
+            (_TAU, self.tau),
+            (_DIAG, self.diag),
+        ):
+            if not array.flags.c_contiguous:
+                raise ValueError("the control callback needs C-contiguous arrays")
+            a[slot] = float(array.ctypes.data)
+        self.set_reference(0, np.zeros((arms, self.stages + 1, 2)))
+        data.userdata[:2] = (CALLBACK_MARK, float(a.ctypes.data))
+
+    def set_reference(self, first: int, v_ref: NDArray[np.float64]) -> None:
+        """The reference tip velocity [m/s] at every half physics step from row ``first`` on.
+
+        ``v_ref[b, i]`` is at t = t_first + i h/2, ``(B, rows * 2 * substeps + 1, 2)``.
+        """
+        self.v_ref = np.ascontiguousarray(v_ref, dtype=float)
+        self.array[_FIRST] = first
+        self.array[_VREF] = float(self.v_ref.ctypes.data)
+        self.array[_VROWS] = self.v_ref.shape[1]
+
+
+class _Installation:
+    """How many loops use `control_callback` now (it is one global of MuJoCo's)."""
+
+    users = 0
+    lock = threading.Lock()
+
+
+@contextlib.contextmanager
+def compiled_callback_installed() -> Iterator[None]:
+    """`control_callback` as MuJoCo's ``mjcb_control`` for the duration (re-entrant)."""
+    with _Installation.lock:
+        if _Installation.users == 0:
+            if mujoco.get_mjcb_control() is not None:
+                raise RuntimeError(
+                    "another mjcb_control is installed; cannot run the continuous PI"
+                )
+            mujoco.set_mjcb_control(control_callback.ctypes)
+        _Installation.users += 1
+    try:
+        yield
+    finally:
+        with _Installation.lock:
+            _Installation.users -= 1
+            if _Installation.users == 0:
+                mujoco.set_mjcb_control(None)

@@ -10,6 +10,12 @@ every arm's controller offers a `vlctrl.control.base.CompiledLaw`) or as the
 controllers' numpy ``torques`` between ``mj_step`` calls; the two give the
 same numbers, and the recording says which ran.
 
+A controller with continuous states (the continuous PI, `vlctrl.control.pi`)
+is evaluated at every evaluation of the dynamics through MuJoCo's control
+callback, its states integrated by MuJoCo as actuator activations: compiled
+(`vlctrl.sim.compiled.control_callback`) or through the controllers'
+``derivatives`` (a Python callback, `ArmSet.callback`).
+
 What differs between a single run and a batch is a parameter, ``isolate``:
 an arm whose torque is not finite stops in both; with ``isolate`` (a batch)
 an arm that would make MuJoCo warn is taken out of the model, so that it
@@ -24,11 +30,15 @@ step before propagating.
 
 from __future__ import annotations
 
+import contextlib
+import itertools
 import math
 import os
+import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
+from typing import Any, ClassVar
 
 import mujoco
 import numpy as np
@@ -97,6 +107,8 @@ class ArmSet:
             batch) rather than let MuJoCo's warning stop the run (one arm).
         stacked: One controller whose ``torques(t, q (B, N), qd (B, N))`` gives
             every arm's row at once (see `vlctrl.sim.batch`), or None.
+        references: Each arm's reference, for the compiled continuous PI, which
+            needs the reference velocity at every RK4 stage.
     """
 
     def __init__(
@@ -109,6 +121,7 @@ class ArmSet:
         substeps: int = 1,
         isolate: bool = False,
         stacked: Controller | None = None,
+        references: Sequence[Trajectory] = (),
     ) -> None:
         self.model = model
         self.data = data
@@ -130,6 +143,32 @@ class ArmSet:
         if laws is not None:
             self.params = np.stack([law.params for law in laws])
             self.state = np.stack([law.state for law in laws])
+        states = {c.continuous_states for c in controllers}
+        if len(states) != 1 or states - {0, 2}:
+            raise ValueError(f"arms of one set must all have 0 or 2 continuous states: {states}")
+        self.continuous = states == {2}
+        self.act = data.act.reshape(arms, -1) if self.continuous else np.zeros((arms, 0))
+        self.references = references
+        self.context: Any = None  # the compiled callback's CallbackContext
+        self._no_context = np.zeros(0)
+        if self.continuous and laws is not None:
+            from vlctrl.sim.compiled import CallbackContext  # numba: compiled loop only
+
+            if len(references) != arms:
+                raise ValueError("the compiled continuous PI needs every arm's reference")
+            self.context = CallbackContext(
+                data,
+                self.params,
+                self.state,
+                self.qpos,
+                self.qvel,
+                self.act,
+                self.ctrl,
+                self.active,
+                laws[0].diagnostics_size,
+                substeps,
+                float(model.opt.timestep),
+            )
 
     @property
     def loop(self) -> str:
@@ -163,6 +202,8 @@ class ArmSet:
         if self.laws is not None:
             from vlctrl.sim.compiled import run_law_rows  # numba: only for the compiled loop
 
+            if self.context is not None and last > first:
+                self._stage_references(first, last, t)
             done, warned = run_law_rows(
                 self.params,
                 self.state,
@@ -185,9 +226,41 @@ class ArmSet:
                 qd_rec,
                 tau_rec,
                 diag_rec,
+                self.act,
+                self._no_context if self.context is None else self.context.array,
+                t,
             )
             return int(done), bool(warned)
         return self._run_python_rows(first, last, t, q_rec, qd_rec, tau_rec)
+
+    def _stage_references(self, first: int, last: int, t: FloatArray) -> None:
+        """Give the compiled callback the reference at every half physics step of the rows."""
+        half = float(self.model.opt.timestep) / 2
+        stages = (last - first) * 2 * self.substeps + 1
+        times = float(t[first]) + half * np.arange(stages)
+        table = np.zeros((self.arms, stages, 2))
+        for b, reference in enumerate(self.references):
+            if self.active[b]:
+                table[b] = reference.velocity(times)
+        self.context.set_reference(first, table)
+
+    def callback(self) -> contextlib.AbstractContextManager[None]:
+        """MuJoCo's control callback for the continuous PI, installed while in use (or nothing)."""
+        if not self.continuous:
+            return contextlib.nullcontext()
+        if self.context is not None:
+            from vlctrl.sim.compiled import compiled_callback_installed
+
+            return compiled_callback_installed()
+        return _python_callback_installed(self)
+
+    def python_stage(self, t: float) -> None:
+        """The Python callback's work at one stage: every active arm's continuous law at t."""
+        links = self.links
+        for b in np.flatnonzero(self.active).tolist():
+            tau, rate = self.controllers[b].derivatives(t, self.qpos[b], self.qvel[b], self.act[b])
+            self.ctrl[b, :links] = tau
+            self.ctrl[b, links : links + 2] = rate
 
     def _run_python_rows(
         self,
@@ -204,6 +277,9 @@ class ArmSet:
             q_rec[:, j] = self.qpos
             qd_rec[:, j] = self.qvel
             active = np.flatnonzero(self.active).tolist()
+            if self.continuous:
+                for b in active:
+                    self.controllers[b].set_continuous_state(self.act[b])
             if self.stacked is not None:
                 tau_rec[:, j] = self.stacked.torques(time_j, q_rec[:, j], qd_rec[:, j])
             else:
@@ -233,6 +309,50 @@ class ArmSet:
         self.qvel[arms] = 0.0
         self.data.qacc_warmstart.reshape(self.arms, self.links)[arms] = 0.0
         self.ctrl[arms] = 0.0
+
+
+_PYTHON_MARK = 7.0e13 + 1861.0  # userdata[0] of a MjData whose run the Python callback serves
+
+
+class _PythonCallback:
+    """MuJoCo's ``mjcb_control`` for arm sets running continuous controllers in Python."""
+
+    runs: ClassVar[dict[int, ArmSet]] = {}
+    tokens = itertools.count(1)
+    lock = threading.Lock()
+
+    @classmethod
+    def __call__(cls, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        userdata = data.userdata
+        if userdata.shape[0] < 2 or userdata[0] != _PYTHON_MARK:
+            return
+        arms = cls.runs.get(int(userdata[1]))
+        if arms is not None:
+            arms.python_stage(float(data.time))
+
+
+_CALLBACK = _PythonCallback()
+
+
+@contextlib.contextmanager
+def _python_callback_installed(arms: ArmSet) -> Iterator[None]:
+    with _PythonCallback.lock:
+        if not _PythonCallback.runs:
+            if mujoco.get_mjcb_control() is not None:
+                raise RuntimeError(
+                    "another mjcb_control is installed; cannot run the continuous PI"
+                )
+            mujoco.set_mjcb_control(_CALLBACK)
+        token = next(_PythonCallback.tokens)
+        _PythonCallback.runs[token] = arms
+        arms.data.userdata[:2] = (_PYTHON_MARK, float(token))
+    try:
+        yield
+    finally:
+        with _PythonCallback.lock:
+            del _PythonCallback.runs[token]
+            if not _PythonCallback.runs:
+                mujoco.set_mjcb_control(None)
 
 
 @dataclass
@@ -289,11 +409,18 @@ def run_closed_loop(
     law = controller.compiled() if compiled and reference is not None else None
     if law is not None and not compiled_loop_enabled():
         law = None
-    arms = ArmSet(model, data, [controller], laws=None if law is None else [law], substeps=substeps)
+    arms = ArmSet(
+        model,
+        data,
+        [controller],
+        laws=None if law is None else [law],
+        substeps=substeps,
+        references=() if reference is None else [reference],
+    )
     status, reason = "completed", ""
     start = time.perf_counter()
     try:
-        with capture_mujoco_warnings() as warnings:
+        with capture_mujoco_warnings() as warnings, arms.callback():
             status, reason = _run(arms, law, reference, steps, buffers, recorders, warnings)
     except KeyboardInterrupt:
         status = "interrupted"

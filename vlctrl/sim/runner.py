@@ -17,6 +17,7 @@ from vlctrl.arm.kinematics import tip_position
 from vlctrl.arm.model import compile_mjcf, render_mjcf
 from vlctrl.control.base import Controller, ControllerContext
 from vlctrl.control.registry import make_controller
+from vlctrl.errors import ConfigError
 from vlctrl.references.trajectories import Trajectory, check_reachable, make_trajectory
 from vlctrl.results.metrics import Metrics, compute_metrics
 from vlctrl.scenario.specs import Scenario
@@ -48,7 +49,8 @@ class RunResult:
 
 def prepare(scenario: Scenario) -> Prepared:
     """Build the model, the reference (checked against the reach) and the controller."""
-    mjcf = render_mjcf(scenario.arm, scenario.sim, name=scenario.name)
+    pi_states = 2 if scenario.controller.pi == "continuous" else 0
+    mjcf = render_mjcf(scenario.arm, scenario.sim, name=scenario.name, pi_states=pi_states)
     model = compile_mjcf(mjcf)
     start = tip_position(scenario.arm.lengths, np.asarray(scenario.arm.initial_angles))
     reference = make_trajectory(scenario.trajectory.name, scenario.trajectory.params, start)
@@ -60,7 +62,13 @@ def prepare(scenario: Scenario) -> Prepared:
         dt=scenario.sim.dt,
         model=model,
     )
-    return Prepared(scenario, mjcf, model, reference, make_controller(context))
+    controller = make_controller(context)
+    if controller.continuous_states != pi_states:
+        raise ConfigError(
+            f"controller {scenario.controller.name} cannot run pi = "
+            f"{scenario.controller.pi!r} (it has {controller.continuous_states} continuous states)"
+        )
+    return Prepared(scenario, mjcf, model, reference, controller)
 
 
 def run_scenario(scenario: Scenario, *, recorders: Sequence[Recorder] = ()) -> RunResult:

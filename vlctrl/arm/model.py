@@ -16,11 +16,12 @@ import mujoco
 import numpy as np
 
 from vlctrl.errors import ModelError
-from vlctrl.scenario.specs import ArmParams, SimParams
+from vlctrl.scenario.specs import ArmParams, Conditions, SimParams
 
 __all__ = [
     "MJCF_INTEGRATORS",
     "MJ_MAXVAL",
+    "PAYLOAD_INERTIA",
     "build_model",
     "compile_mjcf",
     "models_dir",
@@ -59,14 +60,33 @@ def _template() -> jinja2.Template:
     return env.get_template("planar_n.xml.j2")
 
 
+PAYLOAD_INERTIA = 1e-10  # the payload's rotational inertia [kg m^2]: a point mass, nearly
+
+
 def render_mjcf(
-    arm: ArmParams, sim: SimParams | None = None, *, name: str | None = None, pi_states: int = 0
+    arm: ArmParams,
+    sim: SimParams | None = None,
+    *,
+    name: str | None = None,
+    pi_states: int = 0,
+    conditions: Conditions | None = None,
 ) -> str:
     """MJCF text of ``arm`` from the template, with ``sim``'s step and integrator.
 
-    ``pi_states`` (0 or 2) adds the continuous PI's integral as activation states.
+    Args:
+        arm: The arm.
+        sim: Its physics step and integrator (the defaults if None).
+        name: The model's name.
+        pi_states: 0, or 2 to add the continuous PI's integral as activation states.
+        conditions: What of a run's conditions is in the plant: a payload at the
+            tip, joint friction, torque limits, a body at the tip for a push. None
+            (or the nominal conditions) gives the nominal arm, the controller's model.
     """
     sim = sim or SimParams()
+    conditions = conditions or Conditions()
+    limits = conditions.torque_limit_nm
+    if len(limits) == 1:
+        limits = limits * arm.links
     links = [
         {"length": length, "mass": mass, "inertia": inertia}
         for length, mass, inertia in zip(arm.lengths, arm.masses, arm.rod_inertias, strict=True)
@@ -82,6 +102,11 @@ def render_mjcf(
         integrator=MJCF_INTEGRATORS[sim.integrator],
         initial=[repr(a) for a in arm.initial_angles],
         pi_states=pi_states,
+        payload=repr(conditions.payload_kg),
+        payload_inertia=repr(PAYLOAD_INERTIA if conditions.payload_kg > 0 else 0.0),
+        tip_body=conditions.payload_kg > 0 or conditions.pushes,
+        friction=repr(conditions.friction_nm) if conditions.friction_nm > 0 else "",
+        torque_limits=list(limits),
     )
 
 

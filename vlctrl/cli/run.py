@@ -19,13 +19,13 @@ import tomli_w
 from vlctrl.cli.scenario_args import add_scenario_arguments, scenario_from_args
 from vlctrl.results import figures
 from vlctrl.results.mcap import DEFAULT_LOG_RATE_HZ, McapRecorder, log_stride
-from vlctrl.results.metrics import Metrics, compute_metrics
+from vlctrl.results.metrics import Metrics
 from vlctrl.results.outputs import atomic_write_json, atomic_write_text, prepare_output_dir
 from vlctrl.results.records import describe_scenario, run_record
 from vlctrl.scenario.loading import scenario_to_mapping
 from vlctrl.scenario.specs import Scenario
-from vlctrl.sim.loop import Recorder, Recording, Sample, run_closed_loop
-from vlctrl.sim.runner import Prepared, RunResult, prepare
+from vlctrl.sim.loop import Recorder, Recording, Sample
+from vlctrl.sim.runner import Prepared, RunResult, prepare, run_prepared, score
 
 __all__ = ["register"]
 
@@ -141,26 +141,14 @@ def handle(args: argparse.Namespace) -> int:
         final.every = log.every
         recorders.append(log)
     try:
-        run_closed_loop(
-            prepared.model,
-            prepared.controller,
-            scenario.sim.steps,
-            reference=prepared.reference,
-            recorders=recorders,
-            substeps=scenario.sim.substeps,
-        )
+        run_prepared(prepared, recorders=recorders)
     finally:
         # Whatever happened, what was recorded is scored and written (the loop has
         # already finished the log); a log the loop never started is removed.
         if log is not None and not log.finished:
             log.discard()
         if final.recording is not None:
-            metrics = compute_metrics(
-                final.recording,
-                scenario.arm.lengths,
-                prepared.reference,
-                scenario.sim.resolved_window(),
-            )
+            metrics = score(prepared, final.recording)
             write_run(out, prepared, metrics)
     written = [*RUN_FILES, *([LOG_FILE] if log is not None else [])]
     if not args.no_figures and final.recording is not None:

@@ -31,12 +31,14 @@ from vlctrl.scenario import paper
 from vlctrl.scenario.specs import is_finite_number
 
 __all__ = [
+    "SPEED_PARAMETERS",
     "TRAJECTORIES",
     "CsvTrajectory",
     "SinusoidTrajectory",
     "Trajectory",
     "check_reachable",
     "make_trajectory",
+    "speed_parameters",
     "trajectory_names",
 ]
 
@@ -177,6 +179,31 @@ TRAJECTORIES: Registry[TrajectoryFactory] = Registry("trajectory")
 def trajectory_names() -> tuple[str, ...]:
     """Registered trajectory names, plus ``FILE.csv`` accepted by the CLI."""
     return TRAJECTORIES.names()
+
+
+# The parameters a base angular rate W [rad/s] sets, per trajectory (`speed_parameters`).
+SPEED_PARAMETERS: dict[str, tuple[str, ...]] = {
+    "circle": ("omega",),
+    "eight": ("f0",),
+    "knot": ("a", "b"),
+}
+
+
+def speed_parameters(name: str, speed: float) -> dict[str, float]:
+    """The parameters that give trajectory ``name`` the base angular rate ``speed`` [rad/s].
+
+    The circle's omega = W; the eight's x runs at 4 pi f0 = W; the knot's b = W
+    with a = W/2 (Table III's a/b = 0.5). Table III's W is 10 rad/s.
+    """
+    if name == "circle":
+        return {"omega": speed}
+    if name == "eight":
+        return {"f0": speed / (4.0 * math.pi)}
+    if name == "knot":
+        return {"a": paper.LISSAJOUS_A_OVER_B * speed, "b": speed}
+    raise ConfigError(
+        f"a speed applies to {', '.join(SPEED_PARAMETERS)}, not to the {name} trajectory"
+    )
 
 
 def make_trajectory(name: str, params: Mapping[str, Any], start: ArrayLike) -> Trajectory:

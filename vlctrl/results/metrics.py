@@ -32,8 +32,10 @@ if TYPE_CHECKING:
 
 __all__ = [
     "CHUNK_STEPS",
+    "PRE_PUSH_S",
     "Metrics",
     "MetricsAccumulator",
+    "PushMetrics",
     "compute_metrics",
     "tip_error",
     "window_mask",
@@ -42,6 +44,40 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 CHUNK_STEPS = 1000  # steps per chunk fed to the accumulator, by every caller alike
+PRE_PUSH_S = 0.5  # the error before a push is scored over this long before it [s]
+RECOVERY_FACTOR = 2.0  # recovered: back within this many times the error before the push
+
+
+@dataclass(frozen=True)
+class PushMetrics:
+    """How a run took a push at the tip (`vlctrl.scenario.specs.Conditions.tip_force_n`).
+
+    Errors are the norm of the tip error (reference minus actual) [mm].
+
+    Attributes:
+        window_s: The push [s], (start, end).
+        baseline_error_mm: Max error over the `PRE_PUSH_S` before the push.
+        peak_error_mm: Max error during the push.
+        recovery_s: Time from the end of the push until the error is back, for
+            good, within `RECOVERY_FACTOR` times the baseline [s]; None if it
+            never is before the run ends.
+    """
+
+    window_s: tuple[float, float]
+    baseline_error_mm: float
+    peak_error_mm: float
+    recovery_s: float | None
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain values (NaN as None)."""
+        return json_safe(
+            {
+                "window_s": list(self.window_s),
+                "baseline_error_mm": self.baseline_error_mm,
+                "peak_error_mm": self.peak_error_mm,
+                "recovery_s": self.recovery_s,
+            }
+        )
 
 
 @dataclass(frozen=True)
@@ -72,9 +108,11 @@ class Metrics:
     status: str
     reason: str
     wall_time_s: float
+    push: PushMetrics | None = None
 
     def to_json(self) -> dict[str, Any]:
         """Plain values, with NaN as None (JSON has no NaN; `vlctrl.results.outputs.json_safe`)."""
+        push = {} if self.push is None else {"push": self.push.to_json()}
         return {
             "max_abs_error_mm": json_safe(self.max_abs_error_mm),
             "rms_error_mm": json_safe(self.rms_error_mm),
@@ -86,6 +124,7 @@ class Metrics:
             "status": self.status,
             "reason": self.reason,
             "wall_time_s": self.wall_time_s,
+            **push,
         }
 
     @classmethod
@@ -116,6 +155,7 @@ class Metrics:
             return [nan if v is None else float(v) for v in record[key]]
 
         start, end = (nan if v is None else float(v) for v in record["window_s"])
+        push = record.get("push")
         return cls(
             max_abs_error_mm=axes("max_abs_error_mm"),
             rms_error_mm=axes("rms_error_mm"),
@@ -127,6 +167,18 @@ class Metrics:
             status=str(record["status"]),
             reason=str(record["reason"]),
             wall_time_s=float(record["wall_time_s"]),
+            push=None
+            if push is None
+            else PushMetrics(
+                window_s=(float(push["window_s"][0]), float(push["window_s"][1])),
+                baseline_error_mm=nan
+                if push["baseline_error_mm"] is None
+                else float(push["baseline_error_mm"]),
+                peak_error_mm=nan
+                if push["peak_error_mm"] is None
+                else float(push["peak_error_mm"]),
+                recovery_s=None if push["recovery_s"] is None else float(push["recovery_s"]),
+            ),
         )
 
 
@@ -149,10 +201,23 @@ class MetricsAccumulator:
         windows: Each arm's metric window [s], (start, end).
         links: Joints per arm (torques are scored per joint).
         dt: Control step [s] (the tolerance on the window's ends).
+        pushes: Each arm's push window [s], or None for an arm not pushed
+            (default: none is); its scores need the error from `PRE_PUSH_S`
+            before the push to the end of the run (`error_span`).
     """
 
-    def __init__(self, windows: Sequence[tuple[float, float]], links: int, dt: float) -> None:
+    def __init__(
+        self,
+        windows: Sequence[tuple[float, float]],
+        links: int,
+        dt: float,
+        pushes: Sequence[tuple[float, float] | None] = (),
+    ) -> None:
         arms = len(windows)
+        self.pushes = list(pushes) or [None] * arms
+        self.push_baseline = np.zeros(arms)
+        self.push_peak = np.zeros(arms)
+        self.push_exceeded = np.full(arms, -np.inf)  # last time after the push beyond 2x baseline
         self.windows = [(float(a), float(b)) for a, b in windows]
         self.dt = dt
         self.error_max = np.zeros((arms, 2))
@@ -165,6 +230,15 @@ class MetricsAccumulator:
     def in_window(self, t: ArrayLike) -> NDArray[np.bool_]:
         """Which of the times t [s] each arm scores, ``(B, K)``."""
         return np.stack([window_mask(t, window, self.dt) for window in self.windows])
+
+    def error_span(self, t: ArrayLike) -> NDArray[np.bool_]:
+        """Which of the times t [s] any arm needs the tip error at, ``(K,)``."""
+        t_ = np.asarray(t)
+        needed = np.asarray(self.in_window(t_).any(axis=0))
+        for push in self.pushes:
+            if push is not None:
+                needed |= t_ >= push[0] - PRE_PUSH_S - 0.1 * self.dt
+        return needed
 
     def add(
         self,
@@ -188,6 +262,9 @@ class MetricsAccumulator:
                 continue
             self.steps[b] += count
             mask = in_window[b, :count]
+            push = self.pushes[b]
+            if error is not None and push is not None:
+                self._add_push(b, np.asarray(t)[:count], np.asarray(error)[b, :count], push)
             if error is not None and mask.any():
                 scored = np.asarray(error)[b, :count][mask]  # (M, 2), contiguous
                 # np.maximum keeps a NaN once seen, as a max over the whole run would
@@ -198,6 +275,40 @@ class MetricsAccumulator:
                 applied = np.asarray(tau)[b, :count]
                 self.tau_max[b] = np.maximum(self.tau_max[b], np.max(np.abs(applied), axis=0))
                 self.tau_sumsq[b] += np.sum(applied * applied, axis=0)
+
+    def _add_push(
+        self, b: int, t: FloatArray, error: FloatArray, push: tuple[float, float]
+    ) -> None:
+        start, end = push
+        slack = 0.1 * self.dt
+        norm = np.hypot(error[:, 0], error[:, 1])
+        before = (t >= start - PRE_PUSH_S - slack) & (t < start - slack)
+        during = (t >= start - slack) & (t <= end + slack)
+        if before.any():
+            self.push_baseline[b] = max(self.push_baseline[b], float(np.max(norm[before])))
+        if during.any():
+            self.push_peak[b] = max(self.push_peak[b], float(np.max(norm[during])))
+        after = t > end + slack
+        beyond = after & (norm > RECOVERY_FACTOR * self.push_baseline[b])
+        if beyond.any():
+            self.push_exceeded[b] = float(t[beyond][-1])
+
+    def push_metrics(self, b: int, end_of_run: float) -> PushMetrics | None:
+        """Arm ``b``'s push scores, if it was pushed; the run's data end at ``end_of_run`` [s]."""
+        push = self.pushes[b]
+        if push is None:
+            return None
+        last = float(self.push_exceeded[b])
+        if last >= end_of_run - 1.5 * self.dt:
+            recovery: float | None = None  # still beyond when the run ended
+        else:
+            recovery = max(0.0, last + self.dt - push[1]) if math.isfinite(last) else 0.0
+        return PushMetrics(
+            window_s=push,
+            baseline_error_mm=float(self.push_baseline[b]) * 1e3,
+            peak_error_mm=float(self.push_peak[b]) * 1e3,
+            recovery_s=recovery,
+        )
 
     def metrics(
         self,
@@ -231,14 +342,20 @@ class MetricsAccumulator:
             status=status,
             reason=reason,
             wall_time_s=wall_time_s,
+            push=self.push_metrics(b, steps * self.dt),
         )
 
 
 def compute_metrics(
-    recording: Recording, lengths: ArrayLike, reference: Trajectory, window: tuple[float, float]
+    recording: Recording,
+    lengths: ArrayLike,
+    reference: Trajectory,
+    window: tuple[float, float],
+    *,
+    push: tuple[float, float] | None = None,
 ) -> Metrics:
-    """Score ``recording`` against ``reference`` over ``window`` [s]."""
-    accumulator = MetricsAccumulator([window], recording.q.shape[1], recording.dt)
+    """Score ``recording`` against ``reference`` over ``window`` [s] (and a push, if any)."""
+    accumulator = MetricsAccumulator([window], recording.q.shape[1], recording.dt, [push])
     for first in range(0, recording.steps, CHUNK_STEPS):
         chunk = slice(first, min(recording.steps, first + CHUNK_STEPS))
         t = recording.t[chunk]

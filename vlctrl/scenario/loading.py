@@ -21,7 +21,7 @@ from typing import Any, TypeVar
 
 from vlctrl.control.registry import controller_names
 from vlctrl.errors import ConfigError
-from vlctrl.references.trajectories import trajectory_names
+from vlctrl.references.trajectories import SPEED_PARAMETERS, trajectory_names
 from vlctrl.scenario import paper
 from vlctrl.scenario.gains import named_gains, paper_gains_apply
 from vlctrl.scenario.specs import (
@@ -99,6 +99,7 @@ def scenario_from_mapping(data: Mapping[str, Any], *, source: str = "scenario") 
     controller = _controller_from(_section(data, "controller", source), f"{source}: [controller]")
     sim = _sim_from(_section(data, "sim", source), f"{source}: [sim]")
     conditions = _conditions_from(_section(data, "conditions", source), f"{source}: [conditions]")
+    _check_speed(trajectory, conditions, f"{source}: [conditions]")
     return _built(
         lambda: Scenario(
             arm=arm,
@@ -265,3 +266,21 @@ def _conditions_from(data: Mapping[str, Any], where: str) -> Conditions:
     if limit is not None and not (isinstance(limit, Sequence) and not isinstance(limit, str)):
         values["torque_limit_nm"] = (limit,)
     return _built(lambda: Conditions(**values), where)
+
+
+def _check_speed(trajectory: TrajectorySpec, conditions: Conditions, where: str) -> None:
+    """A speed sets some trajectory parameters: refuse one that is also set by hand."""
+    if conditions.speed_rad_s is None:
+        return
+    keys = SPEED_PARAMETERS.get(trajectory.name)
+    if keys is None:
+        raise ConfigError(
+            f"{where} speed_rad_s applies to {', '.join(SPEED_PARAMETERS)}, "
+            f"not to the {trajectory.name} trajectory"
+        )
+    both = sorted(set(keys) & set(trajectory.params))
+    if both:
+        raise ConfigError(
+            f"{where} speed_rad_s sets the {trajectory.name}'s {', '.join(keys)}, which "
+            f"[trajectory.params] also sets ({both[0]}): give one or the other"
+        )

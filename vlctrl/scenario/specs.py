@@ -439,6 +439,11 @@ class Scenario:
             raise ConfigError(f"split must be an integer in 1..{links - 1}, got {split!r}")
         if split is None and self.controller.reduction == "virtual-virtual" and links < 3:
             raise ConfigError("the virtual-virtual reduction needs at least 3 links")
+        if self.controller.pi == "continuous" and self.conditions.delay_steps:
+            raise ConfigError(
+                "delay_steps needs a sampled controller: the continuous PI has no control step "
+                "to be late by (use pi = 'tustin')"
+            )
         limits = self.conditions.torque_limit_nm
         if len(limits) not in (0, 1, links):
             raise ConfigError(

@@ -58,16 +58,15 @@ from vlctrl.arm.kinematics import tip_position
 from vlctrl.arm.model import MJ_MAXVAL
 from vlctrl.control.base import CompiledLaw, Controller
 from vlctrl.errors import ConfigError
-from vlctrl.results.metrics import CHUNK_STEPS, Metrics, MetricsAccumulator, compute_metrics
+from vlctrl.results.metrics import CHUNK_STEPS, Metrics, MetricsAccumulator
 from vlctrl.scenario.specs import Scenario
 from vlctrl.sim.loop import (
     ArmSet,
     capture_mujoco_warnings,
     compiled_loop_enabled,
     divergence_reason,
-    run_closed_loop,
 )
-from vlctrl.sim.runner import Prepared
+from vlctrl.sim.runner import Prepared, run_prepared, score
 
 __all__ = [
     "CHUNK_STEPS",
@@ -104,9 +103,10 @@ class BatchRun:
 def batch_key(scenario: Scenario) -> tuple[object, ...]:
     """What scenarios must share to run in one batch: the combined model's options and the steps.
 
-    Link count, integrator, physics step, substeps, number of steps, gravity
-    and the controller's kind. Gains, trajectories, link lengths, masses,
-    joint inertia and damping, initial angles and metric windows may differ.
+    Link count, integrator, physics step, substeps, number of steps, gravity,
+    the controller's kind and its PI, and whether the joints have friction.
+    Gains, trajectories, link lengths, masses, joint inertia and damping,
+    initial angles, metric windows and the other conditions may differ.
     """
     sim = scenario.sim
     return (
@@ -117,6 +117,8 @@ def batch_key(scenario: Scenario) -> tuple[object, ...]:
         sim.steps,
         scenario.arm.gravity_vector,
         scenario.controller.name,
+        scenario.controller.pi,  # the continuous PI adds actuators to every arm
+        scenario.conditions.friction_nm > 0,  # friction turns MuJoCo's constraint stage on
     )
 
 
@@ -238,10 +240,17 @@ class _Shard:
             isolate=True,
             stacked=stacked,
             references=[p.reference for p in prepared],
+            conditions=[p.scenario.conditions for p in prepared],
         )
         self.stop_step = np.full(arms, self.steps, dtype=np.int64)
         self.scores = MetricsAccumulator(
-            [p.scenario.sim.resolved_window() for p in prepared], links, self.dt
+            [p.scenario.sim.resolved_window() for p in prepared],
+            links,
+            self.dt,
+            [
+                p.scenario.conditions.tip_force_window_s if p.scenario.conditions.pushes else None
+                for p in prepared
+            ],
         )
         chunk = min(CHUNK_STEPS, self.steps)
         self.q_rec = np.zeros((arms, chunk, links))
@@ -278,7 +287,7 @@ class _Shard:
         done = 0
         while done < rows:
             done, warned = self.arms.run_rows(
-                done, rows, t, self.v_ref, self.q_rec, self.qd_rec, self.tau_rec, self.diag
+                done, rows, t, self.v_ref, self.q_rec, self.qd_rec, self.tau_rec, self.diag, first
             )
             if warned:
                 self.on_warning(done - 1)
@@ -292,12 +301,16 @@ class _Shard:
                                self.tau_rec, self.diag)  # fmt: skip
 
     def on_warning(self, row: int) -> None:
-        """MuJoCo warned in ``row``: the arms to blame are redone alone (all, if none is found).
+        """MuJoCo warned in ``row``: the arm to blame is redone alone.
 
         MuJoCo warns about a NaN or a value beyond mjMAXVAL in qpos, qvel,
         qacc or ctrl; with the automatic reset off such an arm keeps its bad
         state, which only its own joints see. It is put back at rest with no
-        torque, so that it warns no more.
+        torque, so that it warns no more. RK4 checks the acceleration at its
+        intermediate stages too, so the arm to blame may show no such value
+        after the step: then it is the one accelerating hardest. Should that
+        be a healthy arm, its rerun alone gives its numbers all the same, and a
+        warning on the next step finds the next.
         """
         arms = self.arms
         bad = np.zeros(arms.arms, dtype=bool)
@@ -305,19 +318,20 @@ class _Shard:
         with np.errstate(invalid="ignore"):
             for values in state:
                 bad |= ~np.all(np.abs(values.reshape(arms.arms, -1)) <= MJ_MAXVAL, axis=1)
-        culprits = bad & arms.active
-        arms.stop(bad)
-        if not bad.any():
-            culprits = arms.active.copy()
-            arms.stop(culprits)
+            culprits = bad & arms.active
+            if not culprits.any() and arms.active.any():
+                qacc = np.abs(self.data.qacc.reshape(arms.arms, -1)).max(axis=1)
+                qacc = np.where(np.isnan(qacc), np.inf, qacc)
+                culprits[np.argmax(np.where(arms.active, qacc, -1.0))] = True
+        arms.stop(bad | culprits)
         arms.redo[culprits] = True
 
     def score(self, first: int, rows: int, valid_rows: NDArray[np.int64]) -> None:
         """Add the chunk's first ``valid_rows[b]`` rows of each arm to its scores."""
         t = self.times[first : first + rows]
-        scored = np.flatnonzero(self.scores.in_window(t).any(axis=0))
+        scored = np.flatnonzero(self.scores.error_span(t))
         error = None
-        if scored.size:  # the tip error only where some arm's window is
+        if scored.size:  # the tip error only where some arm's scores need it
             error = np.zeros((self.arms.arms, rows, 2))
             span = slice(int(scored[0]), int(scored[-1]) + 1)
             positions = np.stack([p.reference.position(t[span]) for p in self.prepared])
@@ -423,16 +437,5 @@ def run_batch(
 
 def _run_alone(prepared: Prepared, compiled: bool) -> tuple[Metrics, str]:
     """A single run of ``prepared``, as `vlctrl.sim.runner.run_scenario` does it."""
-    scenario = prepared.scenario
-    recording = run_closed_loop(
-        prepared.model,
-        prepared.controller,
-        scenario.sim.steps,
-        reference=prepared.reference,
-        substeps=scenario.sim.substeps,
-        compiled=compiled,
-    )
-    metrics = compute_metrics(
-        recording, scenario.arm.lengths, prepared.reference, scenario.sim.resolved_window()
-    )
-    return metrics, recording.loop
+    recording = run_prepared(prepared, compiled=compiled)
+    return score(prepared, recording), recording.loop

@@ -123,8 +123,13 @@ CALLBACK_MARK = 7.0e13 + 1753.0  # userdata[0] of a MjData whose run `control_ca
     _TAU,
     _DIAG,
     _NDIAG,
-) = range(22)
-_CONTEXT_SIZE = 22
+    _SEEN,
+    _NOISE_Q,
+    _NOISE_QD,
+    _NOISE_ROWS,
+    _NOISE_FIRST,
+) = range(27)
+_CONTEXT_SIZE = 27
 
 
 def _pointer_cast(kind: Any) -> Any:
@@ -179,13 +184,28 @@ def control_callback(model_ptr, data_ptr):  # pragma: no cover - compiled, calle
     active = numba.carray(_bool_pointer(np.intp(ctx[_ACTIVE])), (arms,))
     tau = _floats(ctx, _TAU, (arms, links))
     diag = _floats(ctx, _DIAG, (arms, int(ctx[_NDIAG])))
+    seen = _floats(ctx, _SEEN, (arms, 2 * links))
+    noise_rows = int(ctx[_NOISE_ROWS])
+    noise_q = _floats(ctx, _NOISE_Q, (arms, noise_rows, links))
+    noise_qd = _floats(ctx, _NOISE_QD, (arms, noise_rows, links))
+    noise_row = int(ctx[_ROW]) - int(ctx[_NOISE_FIRST])
     for b in range(arms):
         if not active[b]:
             continue
+        view = seen[b]  # the state at this stage, with the step's sensor noise held over it
+        for i in range(links):
+            view[i] = qpos[b, i]
+            view[links + i] = qvel[b, i]
+        if noise_rows > 0:
+            for i in range(links):
+                view[i] += noise_q[b, noise_row, i]
+                view[links + i] += noise_qd[b, noise_row, i]
         law_state = state[b]
         law_state[0] = act[b, 0]
         law_state[1] = act[b, 1]
-        tip_pi_law(params[b], law_state, v_ref[b, index], qpos[b], qvel[b], tau[b], diag[b])
+        tip_pi_law(
+            params[b], law_state, v_ref[b, index], view[:links], view[links:], tau[b], diag[b]
+        )
         for i in range(links):
             ctrl[b, i] = tau[b, i]
         ctrl[b, links] = law_state[2]  # the integrators' act' = the tip-velocity error
@@ -218,6 +238,16 @@ def run_law_rows(  # pragma: no cover - compiled
     act,
     context,
     t,
+    seen,
+    row0,
+    delays,
+    history,
+    noise_q,
+    noise_qd,
+    limits,
+    pushes,
+    tip_body,
+    xfrc,
 ):
     """Rows ``first``..``last``-1 for every active arm: the law, then ``substeps`` mj_steps.
 
@@ -225,7 +255,16 @@ def run_law_rows(  # pragma: no cover - compiled
     ``qvel`` ``(B, N)`` and ``ctrl`` ``(B, nu)`` (views of the MjData),
     ``v_ref[b, j]`` the reference tip velocity of row j [m/s], the records
     ``q_rec``, ``qd_rec``, ``tau_rec`` ``(B, rows, N)`` and ``diag_rec``
-    ``(B, rows, D)``; ``warnings`` is MuJoCo's warning counters.
+    ``(B, rows, D)``, and ``t[j]`` the row's time [s]; ``warnings`` is MuJoCo's
+    warning counters.
+
+    What the controller sees (`vlctrl.sim.disturbances`): the state
+    ``delays[b]`` steps back, kept in the ring ``history[b]`` ``(W, 2N)``
+    indexed by the absolute step ``row0 + j``, plus ``noise_q[b, j - first]``
+    and ``noise_qd[b, j - first]`` (none if they hold no rows), in the scratch
+    ``seen`` ``(B, 2N)``. The torque applied and recorded is the law's clipped
+    to ``limits`` ``(B, N)``; ``pushes[b]`` = [Fx, Fy, t0, t1] acts on body
+    ``tip_body[b]`` through ``xfrc`` (MuJoCo's xfrc_applied) while t0 <= t < t1.
 
     An arm whose torque is not finite stops there: it leaves ``active`` with
     its row in ``stop_row`` (that row holds its state but not a torque it
@@ -250,25 +289,46 @@ def run_law_rows(  # pragma: no cover - compiled
         warned_before += warnings[w]
     arms, links = qpos.shape
     continuous = context.shape[0] > 0
+    noisy = noise_q.shape[1] > 0
+    window = history.shape[1]
     for j in range(first, last):
         running = 0
+        step = row0 + j
         for b in range(arms):
             if not active[b]:
                 continue
             for i in range(links):
                 q_rec[b, j, i] = qpos[b, i]
                 qd_rec[b, j, i] = qvel[b, i]
+            view = seen[b]
+            if window > 1:
+                slot = history[b, step % window]
+                for i in range(links):
+                    slot[i] = qpos[b, i]
+                    slot[links + i] = qvel[b, i]
+                late = history[b, (step - delays[b]) % window]
+                for i in range(2 * links):
+                    view[i] = late[i]
+            else:
+                for i in range(links):
+                    view[i] = qpos[b, i]
+                    view[links + i] = qvel[b, i]
+            if noisy:
+                for i in range(links):
+                    view[i] += noise_q[b, j - first, i]
+                    view[links + i] += noise_qd[b, j - first, i]
             if continuous:
                 state[b, 0] = act[b, 0]
                 state[b, 1] = act[b, 1]
             tip_pi_law(
-                params[b], state[b], v_ref[b, j], q_rec[b, j], qd_rec[b, j], tau_rec[b, j],
+                params[b], state[b], v_ref[b, j], view[:links], view[links:], tau_rec[b, j],
                 diag_rec[b, j],
             )  # fmt: skip
             total = 0.0
             huge = False
             for i in range(links):
                 total += tau_rec[b, j, i]
+                tau_rec[b, j, i] = min(max(tau_rec[b, j, i], -limits[b, i]), limits[b, i])
                 huge = huge or abs(tau_rec[b, j, i]) > MJ_MAXVAL
             if not np.isfinite(total) or (isolate and huge):
                 active[b] = False
@@ -282,6 +342,11 @@ def run_law_rows(  # pragma: no cover - compiled
             running += 1
             for i in range(links):
                 ctrl[b, i] = tau_rec[b, j, i]
+            body = tip_body[b]
+            if body >= 0:
+                on = pushes[b, 2] <= t[j] < pushes[b, 3]
+                xfrc[body, 0] = pushes[b, 0] if on else 0.0
+                xfrc[body, 1] = pushes[b, 1] if on else 0.0
         if running == 0:
             return j, False
         if continuous:
@@ -332,7 +397,9 @@ class CallbackContext:
         self.stages = 2 * substeps
         self.tau = np.zeros((arms, links))
         self.diag = np.zeros((arms, max(diagnostics, 1)))
+        self.seen = np.zeros((arms, 2 * links))
         self.v_ref = np.zeros((arms, 1, 2))
+        self.noise = (np.zeros((arms, 0, links)), np.zeros((arms, 0, links)))
         self.array = np.zeros(_CONTEXT_SIZE)
         self._keep = (params, state, qpos, qvel, act, ctrl, active)
         a = self.array
@@ -349,11 +416,13 @@ class CallbackContext:
             (_ACTIVE, active),
             (_TAU, self.tau),
             (_DIAG, self.diag),
+            (_SEEN, self.seen),
         ):
             if not array.flags.c_contiguous:
                 raise ValueError("the control callback needs C-contiguous arrays")
             a[slot] = float(array.ctypes.data)
         self.set_reference(0, np.zeros((arms, self.stages + 1, 2)))
+        self.set_noise(0, *self.noise)
         data.userdata[:2] = (CALLBACK_MARK, float(a.ctypes.data))
 
     def set_reference(self, first: int, v_ref: NDArray[np.float64]) -> None:
@@ -365,6 +434,16 @@ class CallbackContext:
         self.array[_FIRST] = first
         self.array[_VREF] = float(self.v_ref.ctypes.data)
         self.array[_VROWS] = self.v_ref.shape[1]
+
+    def set_noise(
+        self, first: int, angles: NDArray[np.float64], rates: NDArray[np.float64]
+    ) -> None:
+        """The sensor noise of rows ``first`` on, ``(B, rows, N)`` each (0 rows: none)."""
+        self.noise = (np.ascontiguousarray(angles), np.ascontiguousarray(rates))
+        self.array[_NOISE_FIRST] = first
+        self.array[_NOISE_ROWS] = self.noise[0].shape[1]
+        self.array[_NOISE_Q] = float(self.noise[0].ctypes.data)
+        self.array[_NOISE_QD] = float(self.noise[1].ctypes.data)
 
 
 class _Installation:

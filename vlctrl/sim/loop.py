@@ -47,6 +47,8 @@ from numpy.typing import NDArray
 from vlctrl.arm.model import MJ_MAXVAL, reset_to_initial
 from vlctrl.control.base import CompiledLaw, Controller
 from vlctrl.references.trajectories import Trajectory
+from vlctrl.scenario.specs import Conditions
+from vlctrl.sim.disturbances import NoiseSource, push_table, tip_bodies, torque_limits
 from vlctrl.sim.recording import (
     ListRecorder,
     Recorder,
@@ -94,7 +96,10 @@ def divergence_reason(kind: str, t: float, warnings: Sequence[str] = ()) -> str:
 class ArmSet:
     """Arms side by side in one MjData, stepped row by row, each by its own controller.
 
-    Arm b's joints are ``qpos[b*N:(b+1)*N]`` and its motors ``ctrl[b*N:(b+1)*N]``.
+    Arm b's joints are ``qpos[b*N:(b+1)*N]`` and its motors the first N of its
+    ``nu/B`` controls. Each arm meets its own conditions (`vlctrl.sim.disturbances`):
+    what its controller sees (delay, sensor noise), what of its torque is applied
+    (limits) and a push at its tip.
 
     Args:
         model: One arm's model, or a combined model of ``len(controllers)`` arms.
@@ -109,6 +114,7 @@ class ArmSet:
             every arm's row at once (see `vlctrl.sim.batch`), or None.
         references: Each arm's reference, for the compiled continuous PI, which
             needs the reference velocity at every RK4 stage.
+        conditions: Each arm's conditions (nominal if empty).
     """
 
     def __init__(
@@ -122,6 +128,7 @@ class ArmSet:
         isolate: bool = False,
         stacked: Controller | None = None,
         references: Sequence[Trajectory] = (),
+        conditions: Sequence[Conditions] = (),
     ) -> None:
         self.model = model
         self.data = data
@@ -143,6 +150,7 @@ class ArmSet:
         if laws is not None:
             self.params = np.stack([law.params for law in laws])
             self.state = np.stack([law.state for law in laws])
+        self._set_conditions(list(conditions) or [Conditions()] * arms)
         states = {c.continuous_states for c in controllers}
         if len(states) != 1 or states - {0, 2}:
             raise ValueError(f"arms of one set must all have 0 or 2 continuous states: {states}")
@@ -151,6 +159,8 @@ class ArmSet:
         self.references = references
         self.context: Any = None  # the compiled callback's CallbackContext
         self._no_context = np.zeros(0)
+        if self.continuous and self.delays.any():
+            raise ValueError("a delay needs a sampled controller, not the continuous PI")
         if self.continuous and laws is not None:
             from vlctrl.sim.compiled import CallbackContext  # numba: compiled loop only
 
@@ -170,6 +180,28 @@ class ArmSet:
                 float(model.opt.timestep),
             )
 
+    def _set_conditions(self, conditions: list[Conditions]) -> None:
+        arms, links = self.arms, self.links
+        if len(conditions) != arms:
+            raise ValueError(f"{len(conditions)} conditions for {arms} arms")
+        self.limits = torque_limits(conditions, links)
+        self.pushes = push_table(conditions)
+        self.tip_body = tip_bodies(self.model, arms, self.pushes)
+        self.xfrc = self.data.xfrc_applied
+        self.noise = [
+            NoiseSource(c.seed, links, c.noise_q_rad, c.noise_qd_rad_s) if c.noisy else None
+            for c in conditions
+        ]
+        self.delays = np.array([c.delay_steps for c in conditions], dtype=np.int64)
+        # What each controller saw last: a ring of the last max(delay) + 1 true states,
+        # indexed by the absolute step, first filled with the initial state.
+        window = int(self.delays.max()) + 1 if self.delays.any() else 1
+        self.history = np.zeros((arms, window, 2 * links))
+        self.history[:, :, :links] = self.initial[:, None, :]
+        self.seen = np.zeros((arms, 2 * links))
+        # the sensor noise held over the step being taken, for the Python callback
+        self._stage_noise = (np.zeros((arms, links)), np.zeros((arms, links)))
+
     @property
     def loop(self) -> str:
         """``"compiled"`` or ``"python"``: which loop `run_rows` runs."""
@@ -185,6 +217,7 @@ class ArmSet:
         qd_rec: FloatArray,
         tau_rec: FloatArray,
         diag_rec: FloatArray | None,
+        row0: int = 0,
     ) -> tuple[int, bool]:
         """Step rows ``first``..``last``-1, recording each arm's state and torque.
 
@@ -195,43 +228,68 @@ class ArmSet:
                 for the compiled laws (None for the Python loop).
             q_rec, qd_rec, tau_rec: Records, ``(B, rows, N)``.
             diag_rec: The compiled laws' diagnostics rows ``(B, rows, D)``.
+            row0: The run's step of row 0 of these arrays (a batch's chunk start).
 
         Returns:
             ``(rows done, warned)``: see `vlctrl.sim.compiled.run_law_rows`.
         """
-        if self.laws is not None:
-            from vlctrl.sim.compiled import run_law_rows  # numba: only for the compiled loop
+        noise = self._noise(row0 + first, max(last - first, 0))
+        if self.laws is None:
+            return self._run_python_rows(first, last, t, q_rec, qd_rec, tau_rec, row0, noise)
+        from vlctrl.sim.compiled import run_law_rows  # numba: only for the compiled loop
 
-            if self.context is not None and last > first:
-                self._stage_references(first, last, t)
-            done, warned = run_law_rows(
-                self.params,
-                self.state,
-                self.model._address,
-                self.data._address,
-                self.qpos,
-                self.qvel,
-                self.ctrl,
-                self.warnings,
-                v_ref,
-                first,
-                last,
-                self.substeps,
-                self.active,
-                self.stop_row,
-                self.redo,
-                self.isolate,
-                self.initial,
-                q_rec,
-                qd_rec,
-                tau_rec,
-                diag_rec,
-                self.act,
-                self._no_context if self.context is None else self.context.array,
-                t,
-            )
-            return int(done), bool(warned)
-        return self._run_python_rows(first, last, t, q_rec, qd_rec, tau_rec)
+        if self.context is not None and last > first:
+            self._stage_references(first, last, t)
+            self.context.set_noise(first, *noise)
+        done, warned = run_law_rows(
+            self.params,
+            self.state,
+            self.model._address,
+            self.data._address,
+            self.qpos,
+            self.qvel,
+            self.ctrl,
+            self.warnings,
+            v_ref,
+            first,
+            last,
+            self.substeps,
+            self.active,
+            self.stop_row,
+            self.redo,
+            self.isolate,
+            self.initial,
+            q_rec,
+            qd_rec,
+            tau_rec,
+            diag_rec,
+            self.act,
+            self._no_context if self.context is None else self.context.array,
+            t,
+            self.seen,
+            row0,
+            self.delays,
+            self.history,
+            noise[0],
+            noise[1],
+            self.limits,
+            self.pushes,
+            self.tip_body,
+            self.xfrc,
+        )
+        return int(done), bool(warned)
+
+    def _noise(self, step: int, rows: int) -> tuple[FloatArray, FloatArray]:
+        """Each arm's sensor noise for ``rows`` steps from ``step``, ``(B, rows, N)`` (or none)."""
+        if not any(self.noise):
+            empty = np.zeros((self.arms, 0, self.links))
+            return empty, empty
+        angles = np.zeros((self.arms, rows, self.links))
+        rates = np.zeros((self.arms, rows, self.links))
+        for b, source in enumerate(self.noise):
+            if source is not None:
+                angles[b], rates[b] = source.rows(step, rows)
+        return angles, rates
 
     def _stage_references(self, first: int, last: int, t: FloatArray) -> None:
         """Give the compiled callback the reference at every half physics step of the rows."""
@@ -258,9 +316,28 @@ class ArmSet:
         """The Python callback's work at one stage: every active arm's continuous law at t."""
         links = self.links
         for b in np.flatnonzero(self.active).tolist():
-            tau, rate = self.controllers[b].derivatives(t, self.qpos[b], self.qvel[b], self.act[b])
-            self.ctrl[b, :links] = tau
+            q, qd = self.qpos[b] + self._stage_noise[0][b], self.qvel[b] + self._stage_noise[1][b]
+            tau, rate = self.controllers[b].derivatives(t, q, qd, self.act[b])
+            self.ctrl[b, :links] = np.clip(tau, -self.limits[b], self.limits[b])
             self.ctrl[b, links : links + 2] = rate
+
+    def _seen_state(
+        self, b: int, step: int, noise: tuple[FloatArray, FloatArray], row: int
+    ) -> tuple[FloatArray, FloatArray]:
+        """What arm b's controller sees at ``step`` (as `run_law_rows` builds it)."""
+        links = self.links
+        window = self.history.shape[1]
+        if window > 1:
+            self.history[b, step % window, :links] = self.qpos[b]
+            self.history[b, step % window, links:] = self.qvel[b]
+            late = self.history[b, (step - int(self.delays[b])) % window]
+            q, qd = late[:links].copy(), late[links:].copy()
+        else:
+            q, qd = self.qpos[b].copy(), self.qvel[b].copy()
+        if noise[0].shape[1]:
+            q += noise[0][b, row]
+            qd += noise[1][b, row]
+        return q, qd
 
     def _run_python_rows(
         self,
@@ -270,8 +347,11 @@ class ArmSet:
         q_rec: FloatArray,
         qd_rec: FloatArray,
         tau_rec: FloatArray,
+        row0: int,
+        noise: tuple[FloatArray, FloatArray],
     ) -> tuple[int, bool]:
         links = self.links
+        plain = self.history.shape[1] == 1 and not noise[0].shape[1]
         for j in range(first, last):
             time_j = float(t[j])
             q_rec[:, j] = self.qpos
@@ -280,15 +360,27 @@ class ArmSet:
             if self.continuous:
                 for b in active:
                     self.controllers[b].set_continuous_state(self.act[b])
-            if self.stacked is not None:
+                if noise[0].shape[1]:
+                    self._stage_noise = (noise[0][:, j - first], noise[1][:, j - first])
+            if self.stacked is not None and plain:
                 tau_rec[:, j] = self.stacked.torques(time_j, q_rec[:, j], qd_rec[:, j])
+            elif self.stacked is not None:
+                views = [self._seen_state(b, row0 + j, noise, j - first) for b in range(self.arms)]
+                q_seen = np.stack([v[0] for v in views])
+                qd_seen = np.stack([v[1] for v in views])
+                tau_rec[:, j] = self.stacked.torques(time_j, q_seen, qd_seen)
             else:
                 for b in active:
-                    tau_rec[b, j] = self.controllers[b].torques(time_j, q_rec[b, j], qd_rec[b, j])
+                    if plain:
+                        q_seen, qd_seen = q_rec[b, j], qd_rec[b, j]
+                    else:
+                        q_seen, qd_seen = self._seen_state(b, row0 + j, noise, j - first)
+                    tau_rec[b, j] = self.controllers[b].torques(time_j, q_seen, qd_seen)
             for b in active:
                 tau = tau_rec[b, j]
                 finite = math.isfinite(float(np.sum(tau)))
-                huge = finite and not bool(np.all(np.abs(tau) <= MJ_MAXVAL))
+                tau_rec[b, j] = np.clip(tau, -self.limits[b], self.limits[b])
+                huge = finite and not bool(np.all(np.abs(tau_rec[b, j]) <= MJ_MAXVAL))
                 if not finite or (self.isolate and huge):  # as `run_law_rows` does
                     self.stop_row[b] = j
                     self.redo[b] = self.isolate and huge
@@ -296,6 +388,10 @@ class ArmSet:
             if not self.active.any():
                 return j, False
             self.ctrl[:, :links] = np.where(self.active[:, None], tau_rec[:, j], 0.0)
+            for b in np.flatnonzero(self.tip_body >= 0).tolist():
+                fx, fy, start, end = self.pushes[b]
+                on = start <= time_j < end
+                self.xfrc[self.tip_body[b], :2] = (fx, fy) if on else (0.0, 0.0)
             before = int(self.warnings.sum())
             mujoco.mj_step(self.model, self.data, self.substeps)
             if int(self.warnings.sum()) != before:
@@ -383,6 +479,7 @@ def run_closed_loop(
     data: mujoco.MjData | None = None,
     substeps: int = 1,
     compiled: bool = True,
+    conditions: Conditions | None = None,
 ) -> Recording:
     """Run ``steps`` control steps of one arm from the model's ``initial`` keyframe.
 
@@ -397,6 +494,8 @@ def run_closed_loop(
         substeps: MuJoCo steps per control step (torque held over all of them).
         compiled: Use the compiled loop when the controller offers a law and
             libmujoco is found (the numbers are the same either way).
+        conditions: What the controller sees and the arm meets beyond the model
+            (noise, delay, torque limits, a push); nominal if None.
 
     Returns:
         The recording, trimmed to the steps completed; its ``loop`` says which loop ran.
@@ -416,6 +515,7 @@ def run_closed_loop(
         laws=None if law is None else [law],
         substeps=substeps,
         references=() if reference is None else [reference],
+        conditions=() if conditions is None else [conditions],
     )
     status, reason = "completed", ""
     start = time.perf_counter()

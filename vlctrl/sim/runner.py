@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -18,24 +19,49 @@ from vlctrl.arm.model import compile_mjcf, render_mjcf
 from vlctrl.control.base import Controller, ControllerContext
 from vlctrl.control.registry import make_controller
 from vlctrl.errors import ConfigError
-from vlctrl.references.trajectories import Trajectory, check_reachable, make_trajectory
+from vlctrl.references.trajectories import (
+    Trajectory,
+    check_reachable,
+    make_trajectory,
+    speed_parameters,
+)
 from vlctrl.results.metrics import Metrics, compute_metrics
 from vlctrl.scenario.specs import Scenario
 from vlctrl.sim.loop import run_closed_loop
 from vlctrl.sim.recording import Recorder, Recording
 
-__all__ = ["Prepared", "RunResult", "prepare", "run_scenario"]
+__all__ = [
+    "Prepared",
+    "RunResult",
+    "prepare",
+    "reference_parameters",
+    "run_prepared",
+    "run_scenario",
+    "score",
+]
 
 
 @dataclass(frozen=True)
 class Prepared:
-    """A scenario turned into the objects a run needs, checked and ready to step."""
+    """A scenario turned into the objects a run needs, checked and ready to step.
+
+    Attributes:
+        scenario: What runs.
+        mjcf: The plant's MJCF (the arm with the scenario's payload, friction,
+            torque limits), as written to model.xml.
+        model: The plant, compiled.
+        reference: The tip reference (at the scenario's speed).
+        controller: The controller, built on the nominal model.
+        nominal_model: The arm the controller knows: the plant without the
+            conditions (the same object as ``model`` when none changes it).
+    """
 
     scenario: Scenario
     mjcf: str
     model: mujoco.MjModel
     reference: Trajectory
     controller: Controller
+    nominal_model: mujoco.MjModel | None = None
 
 
 @dataclass(frozen=True)
@@ -50,17 +76,25 @@ class RunResult:
 def prepare(scenario: Scenario) -> Prepared:
     """Build the model, the reference (checked against the reach) and the controller."""
     pi_states = 2 if scenario.controller.pi == "continuous" else 0
-    mjcf = render_mjcf(scenario.arm, scenario.sim, name=scenario.name, pi_states=pi_states)
+    mjcf = render_mjcf(
+        scenario.arm,
+        scenario.sim,
+        name=scenario.name,
+        pi_states=pi_states,
+        conditions=scenario.conditions,
+    )
     model = compile_mjcf(mjcf)
+    nominal_mjcf = render_mjcf(scenario.arm, scenario.sim, name=scenario.name, pi_states=pi_states)
+    nominal = model if nominal_mjcf == mjcf else compile_mjcf(nominal_mjcf)
     start = tip_position(scenario.arm.lengths, np.asarray(scenario.arm.initial_angles))
-    reference = make_trajectory(scenario.trajectory.name, scenario.trajectory.params, start)
+    reference = make_trajectory(scenario.trajectory.name, reference_parameters(scenario), start)
     check_reachable(reference, scenario.arm.lengths, scenario.sim.duration, scenario.sim.dt)
     context = ControllerContext(
         spec=scenario.controller,
         arm=scenario.arm,
         reference=reference,
         dt=scenario.sim.dt,
-        model=model,
+        model=nominal,
     )
     controller = make_controller(context)
     if controller.continuous_states != pi_states:
@@ -68,21 +102,61 @@ def prepare(scenario: Scenario) -> Prepared:
             f"controller {scenario.controller.name} cannot run pi = "
             f"{scenario.controller.pi!r} (it has {controller.continuous_states} continuous states)"
         )
-    return Prepared(scenario, mjcf, model, reference, controller)
+    return Prepared(scenario, mjcf, model, reference, controller, nominal)
+
+
+def reference_parameters(scenario: Scenario) -> dict[str, Any]:
+    """The trajectory's parameters with the scenario's speed (`Conditions.speed_rad_s`) applied."""
+    params = dict(scenario.trajectory.params)
+    speed = scenario.conditions.speed_rad_s
+    if speed is not None:
+        params.update(speed_parameters(scenario.trajectory.name, speed))
+    return params
+
+
+def run_prepared(
+    prepared: Prepared,
+    *,
+    recorders: Sequence[Recorder] = (),
+    compiled: bool = True,
+    steps: int | None = None,
+) -> Recording:
+    """The closed loop of a prepared scenario: its plant, controller, reference and conditions.
+
+    Args:
+        prepared: From `prepare`.
+        recorders: Watchers of the run.
+        compiled: Use the compiled loop where the controller offers it.
+        steps: Control steps to run (default: the scenario's duration).
+    """
+    scenario = prepared.scenario
+    return run_closed_loop(
+        prepared.model,
+        prepared.controller,
+        scenario.sim.steps if steps is None else steps,
+        reference=prepared.reference,
+        recorders=recorders,
+        substeps=scenario.sim.substeps,
+        compiled=compiled,
+        conditions=scenario.conditions,
+    )
+
+
+def score(prepared: Prepared, recording: Recording) -> Metrics:
+    """The metrics of a recording of ``prepared``: over its window, and its push if it has one."""
+    scenario = prepared.scenario
+    conditions = scenario.conditions
+    return compute_metrics(
+        recording,
+        scenario.arm.lengths,
+        prepared.reference,
+        scenario.sim.resolved_window(),
+        push=conditions.tip_force_window_s if conditions.pushes else None,
+    )
 
 
 def run_scenario(scenario: Scenario, *, recorders: Sequence[Recorder] = ()) -> RunResult:
     """Prepare and run ``scenario``, returning its recording and metrics."""
     prepared = prepare(scenario)
-    recording = run_closed_loop(
-        prepared.model,
-        prepared.controller,
-        scenario.sim.steps,
-        reference=prepared.reference,
-        recorders=recorders,
-        substeps=scenario.sim.substeps,
-    )
-    metrics = compute_metrics(
-        recording, scenario.arm.lengths, prepared.reference, scenario.sim.resolved_window()
-    )
-    return RunResult(prepared, recording, metrics)
+    recording = run_prepared(prepared, recorders=recorders)
+    return RunResult(prepared, recording, score(prepared, recording))

@@ -107,6 +107,7 @@ def run_mujoco(scenario: Scenario, *, controller: bool = True) -> Recording:
         scenario.sim.steps,
         reference=prepared.reference,
         substeps=scenario.sim.substeps,
+        conditions=scenario.conditions,
     )
 
 

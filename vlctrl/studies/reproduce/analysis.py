@@ -28,8 +28,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, replace
 
 import control
 import mujoco
@@ -40,12 +39,18 @@ from vlctrl.arm.kinematics import reach, tip_jacobian, tip_position, tip_velocit
 from vlctrl.arm.model import build_model, reset_to_initial
 from vlctrl.control.pi import DiscretePI
 from vlctrl.controller import virtual_link_torques
-from vlctrl.references.trajectories import SinusoidTrajectory, Trajectory, make_trajectory
+from vlctrl.references.trajectories import (
+    EIGHT_DEFAULT_F0,
+    SinusoidTrajectory,
+    Trajectory,
+    make_trajectory,
+)
 from vlctrl.scenario import paper
-from vlctrl.scenario.specs import Scenario
+from vlctrl.scenario.specs import ArmParams, Scenario
 
 __all__ = [
     "DriftResult",
+    "ErrataChecks",
     "GravityLoad",
     "LinearArm",
     "LoopAnalysis",
@@ -448,8 +453,6 @@ class GravityLoad:
 
 def gravity_load(scenario: Scenario) -> GravityLoad:
     """Gravity torques of the scenario's arm in the vertical plane, at q0, and the PI's burden."""
-    from dataclasses import replace
-
     arm = replace(scenario.arm, plane="vertical")
     model = build_model(arm, scenario.sim)
     data = mujoco.MjData(model)
@@ -476,13 +479,91 @@ def tidy_zero(value: float) -> float:
     return 0.0 if abs(value) < 1e-12 else float(value)
 
 
-def errata_checks() -> dict[str, Any]:
+@dataclass(frozen=True)
+class ErrataChecks:
+    """The numbers behind the paper's errata (report section 8), from its own equations.
+
+    Attributes:
+        reach_m: The Table III arm's reach [m].
+        initial_tip_m: Its tip at q0 [m].
+        eq21_f0_hz: The f0 vlctrl uses for Case II [Hz] (the paper gives none).
+        eq21_start_m: Where eq. 21 as printed starts [m].
+        eq21_min_distance_m: The closest eq. 21's path comes to the base [m].
+        eq21_x_b_amplitude_m: Amplitude of eq. 21's x_b term [m].
+        eq21_dx_b_amplitude_m_s: Amplitude of its dx_b/dt term [m/s].
+        eq21_d2x_b_amplitude_m_s2: Amplitude of its d^2x_b/dt^2 term [m/s^2].
+        eq22_relative_mismatch: Largest relative difference of eq. 22 from a numerical
+            derivative of eq. 21 [-].
+        eq23_max_distance_m: Farthest point of eq. 23 with A = B = 1 from its centre [m].
+        eq23_min_distance_m: Nearest point of it to its centre [m].
+        eq24a_velocity_at_0_m_s: dX/dt at t = 0 by eq. 24a [m/s].
+        eq23a_velocity_at_0_m_s: dX/dt at t = 0 by differentiating eq. 23a [m/s].
+        eq24a_path_deviation_mm: How far eq. 24a's integrated velocity leaves eq. 23a's path [mm].
+        eq17_tip_velocity_m_s: Tip velocity by eq. 17 for theta3' = 1 rad/s at q0 [m/s].
+        eq6_tip_velocity_m_s: The real arm's (eq. 6) for the same rates [m/s].
+        eq17_virtual_length_m: L_v at q0 [m].
+        eq5a_cg1_velocity_mujoco_m: Link 1's CG velocity per rad/s of theta1 at q0, from
+            MuJoCo's body Jacobian [m].
+        eq5a_cg1_velocity_printed_m: The same by eq. 5a as printed [m].
+    """
+
+    reach_m: float
+    initial_tip_m: tuple[float, float]
+    eq21_f0_hz: float
+    eq21_start_m: tuple[float, float]
+    eq21_min_distance_m: float
+    eq21_x_b_amplitude_m: float
+    eq21_dx_b_amplitude_m_s: float
+    eq21_d2x_b_amplitude_m_s2: float
+    eq22_relative_mismatch: float
+    eq23_max_distance_m: float
+    eq23_min_distance_m: float
+    eq24a_velocity_at_0_m_s: float
+    eq23a_velocity_at_0_m_s: float
+    eq24a_path_deviation_mm: float
+    eq17_tip_velocity_m_s: tuple[float, float]
+    eq6_tip_velocity_m_s: tuple[float, float]
+    eq17_virtual_length_m: float
+    eq5a_cg1_velocity_mujoco_m: tuple[float, float]
+    eq5a_cg1_velocity_printed_m: tuple[float, float]
+
+    def to_json(self) -> dict[str, object]:
+        """The checks as ``analysis.json`` holds them (``errata``)."""
+        return {
+            "reach_m": self.reach_m,
+            "initial_tip_m": list(self.initial_tip_m),
+            "eq21_f0_hz": self.eq21_f0_hz,
+            "eq21_start_m": list(self.eq21_start_m),
+            "eq21_min_distance_m": self.eq21_min_distance_m,
+            "eq21_term_amplitudes": {
+                "x_b [m]": self.eq21_x_b_amplitude_m,
+                "dx_b/dt [m/s]": self.eq21_dx_b_amplitude_m_s,
+                "d2x_b/dt2 [m/s^2]": self.eq21_d2x_b_amplitude_m_s2,
+            },
+            "eq22_relative_mismatch": self.eq22_relative_mismatch,
+            "eq23_max_distance_m": self.eq23_max_distance_m,
+            "eq23_min_distance_m": self.eq23_min_distance_m,
+            "eq24a_velocity_at_0_m_s": self.eq24a_velocity_at_0_m_s,
+            "eq23a_velocity_at_0_m_s": self.eq23a_velocity_at_0_m_s,
+            "eq24a_path_deviation_mm": self.eq24a_path_deviation_mm,
+            "eq17_tip_velocity_m_s": list(self.eq17_tip_velocity_m_s),
+            "eq6_tip_velocity_m_s": list(self.eq6_tip_velocity_m_s),
+            "eq17_virtual_length_m": self.eq17_virtual_length_m,
+            "eq5a_cg1_velocity_mujoco_m": list(self.eq5a_cg1_velocity_mujoco_m),
+            "eq5a_cg1_velocity_printed_m": list(self.eq5a_cg1_velocity_printed_m),
+        }
+
+
+def _pair(values: FloatArray) -> tuple[float, float]:
+    first, second = values.tolist()
+    return float(first), float(second)
+
+
+def errata_checks() -> ErrataChecks:
     """The numbers behind the errata, computed from the paper's own equations and Table III."""
     lengths = np.full(3, paper.LINK_LENGTH)
     q0 = np.full(3, paper.INITIAL_JOINT_ANGLE)
     outer = reach(lengths)[1]
-    from vlctrl.references.trajectories import EIGHT_DEFAULT_F0
-
     f0 = EIGHT_DEFAULT_F0
     t = np.linspace(0.0, 1.0 / f0, 20001)
 
@@ -533,8 +614,6 @@ def errata_checks() -> dict[str, Any]:
     psi = phi[0] + q0[1] + q0[2] / 2  # theta1 + theta2 + zeta1, zeta1 = theta3/2 (eq. 15)
     eq17 = lv * 0.5 * np.array([-math.sin(psi), math.cos(psi)])
     # Eq. (5a): link 1's CG velocity per unit theta1', from MuJoCo's body Jacobian at the CG.
-    from vlctrl.scenario.specs import ArmParams
-
     model = build_model(ArmParams())
     data = mujoco.MjData(model)
     reset_to_initial(model, data)
@@ -543,29 +622,27 @@ def errata_checks() -> dict[str, Any]:
     mujoco.mj_jac(model, data, jacp, None, data.xipos[body], body)
     cg1 = jacp[:2, 0]
     printed_5a = 0.5 * paper.LINK_LENGTH * np.array([-math.sin(q0[0]), -math.cos(q0[0])])
-    return {
-        "reach_m": outer,
-        "initial_tip_m": tip_position(lengths, q0).tolist(),
-        "eq21_f0_hz": f0,
-        "eq21_start_m": xy21[0].tolist(),
-        "eq21_min_distance_m": float(np.min(np.linalg.norm(xy21, axis=-1))),
-        "eq21_term_amplitudes": {
-            "x_b [m]": 0.1,
-            "dx_b/dt [m/s]": 0.4 * np.pi * f0,
-            "d2x_b/dt2 [m/s^2]": 1.6 * np.pi**2 * f0**2,
-        },
-        "eq22_relative_mismatch": eq22_mismatch,
-        "eq23_max_distance_m": float(np.max(np.linalg.norm(knot_printed, axis=-1))),
-        "eq23_min_distance_m": float(np.min(np.linalg.norm(knot_printed, axis=-1))),
-        "eq24a_velocity_at_0_m_s": float(amplitude * a),
-        "eq23a_velocity_at_0_m_s": tidy_zero(amplitude * a * math.cos(delta)),
-        "eq24a_path_deviation_mm": float(np.max(np.abs(x24 - x23)) * 1e3),
-        "eq17_tip_velocity_m_s": eq17.tolist(),
-        "eq6_tip_velocity_m_s": true_velocity.tolist(),
-        "eq17_virtual_length_m": lv,
-        "eq5a_cg1_velocity_mujoco_m": cg1.tolist(),
-        "eq5a_cg1_velocity_printed_m": printed_5a.tolist(),
-    }
+    return ErrataChecks(
+        reach_m=float(outer),
+        initial_tip_m=_pair(tip_position(lengths, q0)),
+        eq21_f0_hz=f0,
+        eq21_start_m=_pair(xy21[0]),
+        eq21_min_distance_m=float(np.min(np.linalg.norm(xy21, axis=-1))),
+        eq21_x_b_amplitude_m=0.1,
+        eq21_dx_b_amplitude_m_s=0.4 * np.pi * f0,
+        eq21_d2x_b_amplitude_m_s2=1.6 * np.pi**2 * f0**2,
+        eq22_relative_mismatch=eq22_mismatch,
+        eq23_max_distance_m=float(np.max(np.linalg.norm(knot_printed, axis=-1))),
+        eq23_min_distance_m=float(np.min(np.linalg.norm(knot_printed, axis=-1))),
+        eq24a_velocity_at_0_m_s=float(amplitude * a),
+        eq23a_velocity_at_0_m_s=tidy_zero(amplitude * a * math.cos(delta)),
+        eq24a_path_deviation_mm=float(np.max(np.abs(x24 - x23)) * 1e3),
+        eq17_tip_velocity_m_s=_pair(eq17),
+        eq6_tip_velocity_m_s=_pair(true_velocity),
+        eq17_virtual_length_m=lv,
+        eq5a_cg1_velocity_mujoco_m=_pair(cg1),
+        eq5a_cg1_velocity_printed_m=_pair(printed_5a),
+    )
 
 
 def reference_for(scenario: Scenario) -> Trajectory:

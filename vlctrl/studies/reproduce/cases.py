@@ -1,0 +1,206 @@
+"""The paper's three cases, what a reproduction runs them with, and the scenario of each run.
+
+A run of the table is named by a `CaseKey` (case, plane, gain set), a point of
+the Kp x Ki grid by a `SweepKey` (case, Kp, Ki); both are small frozen values
+so that another axis is one more field.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+from vlctrl.errors import ConfigError
+from vlctrl.scenario import paper
+from vlctrl.scenario.loading import load_scenario_file, merge_mappings, scenario_from_mapping
+from vlctrl.scenario.specs import Gains, Scenario
+
+__all__ = [
+    "CASES",
+    "GAIN_SETS",
+    "PLANES",
+    "SWEEP_KI",
+    "SWEEP_KP",
+    "Case",
+    "CaseKey",
+    "ReproduceSettings",
+    "SweepKey",
+    "case_by_name",
+    "case_scenario",
+    "scenarios_dir",
+]
+
+
+@dataclass(frozen=True)
+class Case:
+    """One of the paper's cases (Section V).
+
+    Attributes:
+        name: The trajectory's name (``circle``, ``eight``, ``knot``).
+        label: The paper's name for it (``Case I`` ...).
+        file: Its scenario file in ``scenarios/``.
+        equations: The paper's equations of its reference.
+    """
+
+    name: str
+    label: str
+    file: str
+    equations: str
+
+    @property
+    def stated_error_mm(self) -> Mapping[str, float]:
+        """The tip error Section V states for this case, per axis ``x``, ``y`` [mm]."""
+        return paper.STATED_ERRORS_MM[self.name]
+
+
+CASES = (
+    Case("circle", "Case I", "case1_circle.toml", "eqs. 19-20"),
+    Case("eight", "Case II", "case2_eight.toml", "eqs. 21-22"),
+    Case("knot", "Case III", "case3_knot.toml", "eqs. 23-24"),
+)
+PLANES = ("horizontal", "vertical")
+GAIN_SETS = ("paper", "tuned")
+SWEEP_KP = (0.5, 2.0, 8.0, 30.0, 100.0, 300.0, 600.0)  # [N s/m]; 0.5 is Table III's
+SWEEP_KI = (0.01, 1.0, 100.0, 1e4, 1e5, 3e5, 1e6)  # [N/m]; 0.01 is Table III's
+
+
+def case_by_name(name: str) -> Case:
+    """The case whose trajectory is ``name``."""
+    for case in CASES:
+        if case.name == name:
+            return case
+    raise KeyError(name)
+
+
+@dataclass(frozen=True)
+class CaseKey:
+    """Which run of the table: a case in a plane with a gain set.
+
+    Attributes:
+        case: The case's name (`Case.name`).
+        plane: ``horizontal`` or ``vertical``.
+        gain_set: ``paper`` (Table III) or ``tuned``.
+    """
+
+    case: str
+    plane: str
+    gain_set: str
+
+    def to_json(self) -> dict[str, Any]:
+        """The key's fields, in order, as a record's leading values."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+@dataclass(frozen=True)
+class SweepKey:
+    """Which point of the Kp x Ki grid (horizontal plane, virtual-link controller).
+
+    Attributes:
+        case: The case's name.
+        kp: Kp [N s/m].
+        ki: Ki [N/m].
+    """
+
+    case: str
+    kp: float
+    ki: float
+
+    def to_json(self) -> dict[str, Any]:
+        """The key's fields, in order, as a record's leading values."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+def scenarios_dir() -> Path:
+    """The folder holding the case files (packaged copy first, then the repository's)."""
+    here = Path(__file__).resolve().parent
+    for candidate in (here.parents[1] / "_scenarios", here.parents[2] / "scenarios"):
+        if (candidate / CASES[0].file).is_file():
+            return candidate
+    raise ConfigError(f"cannot find the scenarios folder (with {CASES[0].file}) next to {here}")
+
+
+@dataclass(frozen=True)
+class ReproduceSettings:
+    """What `reproduce` runs.
+
+    Attributes:
+        duration: Run length [s]; None keeps the case files' (5 s).
+        window: Metric window [s]; None keeps the case files' ([1 s, end]).
+        executor: `vlctrl.studies.sweep.run_many` executor.
+        workers: Parallel workers (None: every core).
+        figures: Write the figures of each case.
+        animation: Also write each case's animation.gif (slow).
+        sweep: Run the Kp x Ki grid.
+    """
+
+    duration: float | None = None
+    window: tuple[float, float | None] | None = None
+    executor: str = "local"
+    workers: int | None = None
+    figures: bool = True
+    animation: bool = False
+    sweep: bool = True
+
+    def resolved_workers(self) -> int:
+        """The worker count actually used (every core when unset)."""
+        return self.workers or os.cpu_count() or 1
+
+    def to_json(self) -> dict[str, Any]:
+        """The settings as ``analysis.json`` holds them (workers resolved)."""
+        return {
+            "duration_s": self.duration,
+            "window_s": None if self.window is None else list(self.window),
+            "executor": self.executor,
+            "workers": self.resolved_workers(),
+            "figures": self.figures,
+            "animation": self.animation,
+            "sweep": self.sweep,
+        }
+
+
+def case_scenario(
+    case: Case,
+    plane: str,
+    gain_set: str,
+    settings: ReproduceSettings,
+    *,
+    gains: Gains | None = None,
+    dt: float | None = None,
+    controller: str | None = None,
+    name: str | None = None,
+) -> Scenario:
+    """The case file's scenario with the plane, gains (a set or explicit) and overrides applied.
+
+    Args:
+        case: Which case file.
+        plane: ``horizontal`` or ``vertical``.
+        gain_set: A named gain set (used when ``gains`` is None, and in the default name).
+        settings: Duration and window overrides.
+        gains: Explicit gains instead of the named set.
+        dt: Control step [s] instead of the case file's.
+        controller: Another controller than the case file's.
+        name: The scenario's name (default ``CASE-PLANE-GAINSET``).
+    """
+    base = load_scenario_file(scenarios_dir() / case.file)
+    override: dict[str, Any] = {"arm": {"plane": plane}, "controller": {}, "sim": {}}
+    if gains is not None:
+        override["controller"]["gains"] = {"kp": gains.kp, "ki": gains.ki, "name": gains.name}
+    else:
+        override["controller"]["gains"] = gain_set
+    if controller is not None:
+        override["controller"]["name"] = controller
+    if settings.duration is not None:
+        override["sim"]["duration"] = settings.duration
+    if settings.window is not None:
+        start, end = settings.window
+        override["sim"]["window"] = [start] if end is None else [start, end]
+    if dt is not None:
+        override["sim"]["dt"] = dt
+    merged = merge_mappings(base, override)
+    if isinstance(base.get("controller", {}).get("gains"), str):
+        merged["controller"]["gains"] = override["controller"]["gains"]
+    merged["name"] = name or f"{case.name}-{plane}-{gain_set}"
+    return scenario_from_mapping(merged, source=f"{case.file} ({plane}, {gain_set})")

@@ -1,0 +1,87 @@
+"""`reproduce`: plan the runs, run them, and write report.md and the JSON products.
+
+The table's data (``reproduction.json``, ``sweep.json``) is written as soon as
+it is measured, so that a run stopped later still leaves it; ``analysis.json``
+and ``report.md`` follow the recorded runs and the analysis.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import time
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+
+from vlctrl.results.outputs import atomic_write_json, atomic_write_text, json_safe
+from vlctrl.results.records import versions
+from vlctrl.studies.reproduce.cases import ReproduceSettings
+from vlctrl.studies.reproduce.plan import plan
+from vlctrl.studies.reproduce.report import render_report
+from vlctrl.studies.reproduce.reproduction import Reproduction, WallTime
+from vlctrl.studies.reproduce.run import run_recorded_and_analysis, run_table_and_sweep
+
+__all__ = ["FIGURES_DIR", "PRODUCTS", "prepare_products", "reproduce"]
+
+PRODUCTS = ("report.md", "reproduction.json", "analysis.json", "sweep.json")
+FIGURES_DIR = "figures"
+
+
+def prepare_products(out: Path) -> None:
+    """Remove an earlier run's figures folder (this command's own) before a forced rerun."""
+    figures = out / FIGURES_DIR
+    if figures.is_dir():
+        shutil.rmtree(figures)
+
+
+def reproduce(
+    out: Path,
+    settings: ReproduceSettings | None = None,
+    *,
+    progress: Callable[[str], None] | None = None,
+    command: str = "vlctrl reproduce",
+) -> Reproduction:
+    """Run the reproduction into ``out`` (prepared by the caller); return what it measured.
+
+    Args:
+        out: The output directory (`vlctrl.results.outputs.prepare_output_dir`).
+        settings: What to run (default: everything at the case files' duration and window).
+        progress: Called with a one-line message at each stage.
+        command: The command line, quoted at the top of the report.
+
+    Raises:
+        ConfigError: a case file, or a setting applied to it, is invalid (before any run).
+    """
+    settings = settings or ReproduceSettings()
+    say = progress or (lambda _message: None)
+    started = time.perf_counter()
+    runs = plan(settings)
+
+    cases, sweep = run_table_and_sweep(runs, say)
+    table_wall = time.perf_counter() - started
+    atomic_write_json(out / "reproduction.json", [case.to_json() for case in cases])
+    atomic_write_json(out / "sweep.json", sweep.to_json())
+
+    say(f"recorded runs (figures, sag, floor, drift): {len(runs.recorded)} runs")
+    recorded_start = time.perf_counter()
+    recorded, analysis = run_recorded_and_analysis(runs, out / FIGURES_DIR, say)
+    recorded_wall = time.perf_counter() - recorded_start
+
+    reproduction = Reproduction(
+        settings=settings,
+        cases=cases,
+        sweep=sweep,
+        recorded=recorded,
+        analysis=analysis,
+        wall_time=WallTime(table_wall, recorded_wall, time.perf_counter() - started),
+        versions=versions(),
+        cpu_count=os.cpu_count(),
+        command=command,
+    )
+    report = render_report(reproduction, out)
+    total = time.perf_counter() - started
+    reproduction = replace(reproduction, wall_time=replace(reproduction.wall_time, total_s=total))
+    atomic_write_json(out / "analysis.json", json_safe(reproduction.analysis_json()))
+    atomic_write_text(out / "report.md", report)
+    return reproduction

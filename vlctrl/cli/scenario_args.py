@@ -16,7 +16,13 @@ from vlctrl.errors import ConfigError
 from vlctrl.scenario.loading import load_scenario_file, merge_mappings, scenario_from_mapping
 from vlctrl.scenario.specs import PLANES, Scenario
 
-__all__ = ["add_arm_arguments", "add_scenario_arguments", "scenario_from_args"]
+__all__ = [
+    "add_arm_arguments",
+    "add_condition_arguments",
+    "add_scenario_arguments",
+    "condition_overrides",
+    "scenario_from_args",
+]
 
 
 def add_arm_arguments(parser: argparse.ArgumentParser) -> None:
@@ -91,6 +97,7 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--gains", metavar="SET", help="named gain set: paper (default) or tuned")
     group.add_argument("--kp", type=float, help="proportional gain on tip-velocity error [N s/m]")
     group.add_argument("--ki", type=float, help="integral gain on tip-velocity error [N/m]")
+    add_condition_arguments(parser)
     group = parser.add_argument_group("simulation")
     group.add_argument("--duration", type=float, metavar="S", help="run length in s (default 5)")
     group.add_argument("--dt", type=float, metavar="S", help="control step in s (default 1e-4)")
@@ -112,6 +119,72 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument(
         "--name", help="scenario name (default from the file, or trajectory-controller)"
     )
+
+
+def add_condition_arguments(parser: argparse.ArgumentParser) -> None:
+    """Flags for the run's conditions (the scenario's ``[conditions]`` table)."""
+    group = parser.add_argument_group("conditions (all off by default: the nominal run)")
+    group.add_argument(
+        "--payload", type=float, metavar="KG", help="point mass at the tip, in the plant only [kg]"
+    )
+    group.add_argument(
+        "--noise-q", type=float, metavar="RAD", help="std of the noise on the joint angles seen"
+    )
+    group.add_argument(
+        "--noise-qd", type=float, metavar="RAD_S", help="std of the noise on the joint rates seen"
+    )
+    group.add_argument("--seed", type=int, metavar="N", help="seed of the noise (default 0)")
+    group.add_argument(
+        "--torque-limit",
+        metavar="NM[,NM...]",
+        help="actuator saturation [N m]: one value or one per joint",
+    )
+    group.add_argument(
+        "--delay", type=int, metavar="K", help="the controller sees the state K control steps late"
+    )
+    group.add_argument(
+        "--friction", type=float, metavar="NM", help="Coulomb friction at every joint [N m]"
+    )
+    group.add_argument("--push", metavar="FX,FY", help="a force at the tip [N] ...")
+    group.add_argument(
+        "--push-window", type=float, nargs=2, metavar=("T0", "T1"), help="... from T0 to T1 [s]"
+    )
+    group.add_argument(
+        "--speed",
+        type=float,
+        metavar="W",
+        help="the reference's base angular rate [rad/s] (circle omega, eight 4 pi f0, knot b; "
+        "default 10, Table III)",
+    )
+
+
+def condition_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """The ``[conditions]`` keys the condition flags set."""
+    out: dict[str, Any] = {}
+    for flag, key in (
+        ("payload", "payload_kg"),
+        ("noise_q", "noise_q_rad"),
+        ("noise_qd", "noise_qd_rad_s"),
+        ("seed", "seed"),
+        ("delay", "delay_steps"),
+        ("friction", "friction_nm"),
+        ("speed", "speed_rad_s"),
+        ("push_window", "tip_force_window_s"),
+    ):
+        value = getattr(args, flag)
+        if value is not None:
+            out[key] = value
+    if args.torque_limit is not None:
+        limit = _number_list(args.torque_limit, "--torque-limit")
+        out["torque_limit_nm"] = limit if isinstance(limit, list) else [limit]
+    if args.push is not None:
+        force = _number_list(args.push, "--push")
+        if not isinstance(force, list) or len(force) != 2:
+            raise ConfigError(f"--push expects FX,FY in N, got {args.push!r}")
+        out["tip_force_n"] = force
+    if ("tip_force_n" in out) != ("tip_force_window_s" in out):
+        raise ConfigError("--push FX,FY and --push-window T0 T1 go together")
+    return out
 
 
 def _number_list(text: str, flag: str) -> float | list[float]:
@@ -176,6 +249,9 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     ):
         if section:
             out[key] = section
+    conditions = condition_overrides(args)
+    if conditions:
+        out["conditions"] = conditions
     if args.name is not None:
         out["name"] = args.name
     return out

@@ -56,7 +56,8 @@ class PushMetrics:
 
     Attributes:
         window_s: The push [s], (start, end).
-        baseline_error_mm: Max error over the `PRE_PUSH_S` before the push.
+        baseline_error_mm: Max error over the `PRE_PUSH_S` before the push (from
+            the metric window's start at the earliest, so without the start-up).
         peak_error_mm: Max error during the push.
         recovery_s: Time from the end of the push until the error is back, for
             good, within `RECOVERY_FACTOR` times the baseline [s]; None if it
@@ -282,7 +283,9 @@ class MetricsAccumulator:
         start, end = push
         slack = 0.1 * self.dt
         norm = np.hypot(error[:, 0], error[:, 1])
-        before = (t >= start - PRE_PUSH_S - slack) & (t < start - slack)
+        # the error before the push: over PRE_PUSH_S before it, the start-up transient left out
+        since = max(start - PRE_PUSH_S, self.windows[b][0])
+        before = (t >= since - slack) & (t < start - slack)
         during = (t >= start - slack) & (t <= end + slack)
         if before.any():
             self.push_baseline[b] = max(self.push_baseline[b], float(np.max(norm[before])))

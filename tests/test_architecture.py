@@ -174,3 +174,27 @@ def test_commands_that_run_nothing_load_no_heavy_library(
 def test_importing_the_sim_loop_for_a_python_controller_loads_no_numba() -> None:
     loaded = _loaded_after("import vlctrl.sim.loop, vlctrl.sim.runner")
     assert "numba" not in loaded and "mujoco" in loaded
+
+
+def test_a_stale_numba_cache_is_dropped_when_what_it_inlines_changes(tmp_path: Path) -> None:
+    from vlctrl.jit import drop_stale_cache
+
+    module = tmp_path / "loops.py"
+    module.write_text("x = 1\n")
+    cached = [tmp_path / "loops.run-10.py311.nbi", tmp_path / "loops.run-10.py311.1.nbc"]
+    other = tmp_path / "kernels.law-3.py311.nbi"
+    for path in [*cached, other]:
+        path.write_text("cached")
+    sys.path.insert(0, str(tmp_path))
+    try:
+        assert drop_stale_cache(tmp_path, str(module), ["loops"])  # first sight: no stamp yet
+        assert not any(path.exists() for path in cached) and other.exists()
+        for path in cached:
+            path.write_text("cached")
+        assert not drop_stale_cache(tmp_path, str(module), ["loops"])  # unchanged: kept
+        assert all(path.exists() for path in cached)
+        module.write_text("x = 2\n")
+        assert drop_stale_cache(tmp_path, str(module), ["loops"])  # a dependency changed
+        assert not any(path.exists() for path in cached)
+    finally:
+        sys.path.remove(str(tmp_path))

@@ -26,6 +26,8 @@ Layouts (float64 arrays):
 
 from __future__ import annotations
 
+from typing import Any, cast
+
 import numba
 import numpy as np
 
@@ -35,6 +37,7 @@ from vlctrl.control.tip_pi import (
     STATE_HEADER,
     VIRTUAL_LINK_KERNEL,
 )
+from vlctrl.jit import drop_stale_cache
 
 __all__ = ["jacobian_transpose_map", "null_space_posture", "tip_pi_law", "virtual_link_map"]
 
@@ -167,3 +170,10 @@ def tip_pi_law(params, state, v_ref, q, qd, tau, diag):  # pragma: no cover - co
     if stiffness != 0.0 or damping != 0.0:
         target = params[PARAMS_HEADER + n : PARAMS_HEADER + 2 * n]
         null_space_posture(px, py, q, qd, target, stiffness, damping, tau)
+
+
+drop_stale_cache(
+    cast(Any, tip_pi_law)._cache._cache_path,
+    __file__,
+    ("vlctrl.control.kernels", "vlctrl.control.tip_pi"),
+)

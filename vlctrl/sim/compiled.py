@@ -39,7 +39,7 @@ import os
 import threading
 from collections.abc import Iterator
 from functools import lru_cache
-from typing import Any
+from typing import Any, cast
 
 import llvmlite.binding
 import mujoco
@@ -51,6 +51,7 @@ from numpy.typing import NDArray
 
 from vlctrl.arm.model import MJ_MAXVAL
 from vlctrl.control.kernels import tip_pi_law
+from vlctrl.jit import drop_stale_cache
 
 __all__ = [
     "CALLBACK_MARK",
@@ -97,6 +98,7 @@ _mj_getState: Any = types.ExternalFunction(
 _STATE_TIME = int(mujoco.mjtState.mjSTATE_TIME)
 _STATE_USERDATA = int(mujoco.mjtState.mjSTATE_USERDATA)
 
+
 CALLBACK_MARK = 7.0e13 + 1753.0  # userdata[0] of a MjData whose run `control_callback` serves
 
 # A CallbackContext's array: sizes, the row being stepped, and the addresses of the arrays.
@@ -130,86 +132,6 @@ CALLBACK_MARK = 7.0e13 + 1753.0  # userdata[0] of a MjData whose run `control_ca
     _NOISE_FIRST,
 ) = range(27)
 _CONTEXT_SIZE = 27
-
-
-def _pointer_cast(kind: Any) -> Any:
-    """An intrinsic turning an integer address into a ``kind*`` (numba has no cast for it)."""
-
-    def cast(typingctx: Any, address: Any) -> Any:  # pragma: no cover - compiled
-        pointer = types.CPointer(kind)
-        sig = pointer(types.intp)
-
-        def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-            return builder.inttoptr(args[0], context.get_value_type(pointer))
-
-        return sig, codegen
-
-    cast.__name__ = f"to_{kind}_pointer"
-    return intrinsic(cast)
-
-
-_float_pointer = _pointer_cast(types.float64)
-_bool_pointer = _pointer_cast(types.boolean)
-
-
-@numba.njit(cache=True)
-def _floats(ctx, slot, shape):  # pragma: no cover - compiled
-    return numba.carray(_float_pointer(np.intp(ctx[slot])), shape)
-
-
-@numba.cfunc(types.void(types.intp, types.intp), cache=True)
-def control_callback(model_ptr, data_ptr):  # pragma: no cover - compiled, called by MuJoCo
-    """MuJoCo's ``mjcb_control``: the continuous law of every active arm at this stage."""
-    if _mj_stateSize(model_ptr, _STATE_USERDATA) < 2:
-        return
-    head = np.empty(2)
-    _mj_getState(model_ptr, data_ptr, head.ctypes.data, _STATE_USERDATA)
-    if head[0] != CALLBACK_MARK:
-        return
-    ctx = numba.carray(_float_pointer(np.intp(head[1])), (_CONTEXT_SIZE,))
-    clock = np.empty(1)
-    _mj_getState(model_ptr, data_ptr, clock.ctypes.data, _STATE_TIME)
-    arms, links, nu = int(ctx[_ARMS]), int(ctx[_LINKS]), int(ctx[_NU])
-    stages = int(ctx[_STAGES])  # half physics steps per control step
-    stage = int(np.round((clock[0] - ctx[_ROW_TIME]) / ctx[_HALF_STEP]))
-    stage = min(max(stage, 0), stages)
-    index = (int(ctx[_ROW]) - int(ctx[_FIRST])) * stages + stage
-    params = _floats(ctx, _PARAMS, (arms, int(ctx[_NPARAMS])))
-    state = _floats(ctx, _STATE, (arms, int(ctx[_NSTATE])))
-    qpos = _floats(ctx, _QPOS, (arms, links))
-    qvel = _floats(ctx, _QVEL, (arms, links))
-    act = _floats(ctx, _ACT, (arms, 2))
-    ctrl = _floats(ctx, _CTRL, (arms, nu))
-    v_ref = _floats(ctx, _VREF, (arms, int(ctx[_VROWS]), 2))
-    active = numba.carray(_bool_pointer(np.intp(ctx[_ACTIVE])), (arms,))
-    tau = _floats(ctx, _TAU, (arms, links))
-    diag = _floats(ctx, _DIAG, (arms, int(ctx[_NDIAG])))
-    seen = _floats(ctx, _SEEN, (arms, 2 * links))
-    noise_rows = int(ctx[_NOISE_ROWS])
-    noise_q = _floats(ctx, _NOISE_Q, (arms, noise_rows, links))
-    noise_qd = _floats(ctx, _NOISE_QD, (arms, noise_rows, links))
-    noise_row = int(ctx[_ROW]) - int(ctx[_NOISE_FIRST])
-    for b in range(arms):
-        if not active[b]:
-            continue
-        view = seen[b]  # the state at this stage, with the step's sensor noise held over it
-        for i in range(links):
-            view[i] = qpos[b, i]
-            view[links + i] = qvel[b, i]
-        if noise_rows > 0:
-            for i in range(links):
-                view[i] += noise_q[b, noise_row, i]
-                view[links + i] += noise_qd[b, noise_row, i]
-        law_state = state[b]
-        law_state[0] = act[b, 0]
-        law_state[1] = act[b, 1]
-        tip_pi_law(
-            params[b], law_state, v_ref[b, index], view[:links], view[links:], tau[b], diag[b]
-        )
-        for i in range(links):
-            ctrl[b, i] = tau[b, i]
-        ctrl[b, links] = law_state[2]  # the integrators' act' = the tip-velocity error
-        ctrl[b, links + 1] = law_state[3]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -360,6 +282,94 @@ def run_law_rows(  # pragma: no cover - compiled
         if warned != warned_before:
             return j + 1, True
     return last, False
+
+
+# Before any of this module's compiled code is loaded (the cfunc below compiles on import).
+drop_stale_cache(
+    cast(Any, run_law_rows)._cache._cache_path,
+    __file__,
+    ("vlctrl.sim.compiled", "vlctrl.control.kernels", "vlctrl.control.tip_pi", "vlctrl.arm.model"),
+)
+
+
+def _pointer_cast(kind: Any) -> Any:
+    """An intrinsic turning an integer address into a ``kind*`` (numba has no cast for it)."""
+
+    def cast(typingctx: Any, address: Any) -> Any:  # pragma: no cover - compiled
+        pointer = types.CPointer(kind)
+        sig = pointer(types.intp)
+
+        def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+            return builder.inttoptr(args[0], context.get_value_type(pointer))
+
+        return sig, codegen
+
+    cast.__name__ = f"to_{kind}_pointer"
+    return intrinsic(cast)
+
+
+_float_pointer = _pointer_cast(types.float64)
+_bool_pointer = _pointer_cast(types.boolean)
+
+
+@numba.njit(cache=True)
+def _floats(ctx, slot, shape):  # pragma: no cover - compiled
+    return numba.carray(_float_pointer(np.intp(ctx[slot])), shape)
+
+
+@numba.cfunc(types.void(types.intp, types.intp), cache=True)
+def control_callback(model_ptr, data_ptr):  # pragma: no cover - compiled, called by MuJoCo
+    """MuJoCo's ``mjcb_control``: the continuous law of every active arm at this stage."""
+    if _mj_stateSize(model_ptr, _STATE_USERDATA) < 2:
+        return
+    head = np.empty(2)
+    _mj_getState(model_ptr, data_ptr, head.ctypes.data, _STATE_USERDATA)
+    if head[0] != CALLBACK_MARK:
+        return
+    ctx = numba.carray(_float_pointer(np.intp(head[1])), (_CONTEXT_SIZE,))
+    clock = np.empty(1)
+    _mj_getState(model_ptr, data_ptr, clock.ctypes.data, _STATE_TIME)
+    arms, links, nu = int(ctx[_ARMS]), int(ctx[_LINKS]), int(ctx[_NU])
+    stages = int(ctx[_STAGES])  # half physics steps per control step
+    stage = int(np.round((clock[0] - ctx[_ROW_TIME]) / ctx[_HALF_STEP]))
+    stage = min(max(stage, 0), stages)
+    index = (int(ctx[_ROW]) - int(ctx[_FIRST])) * stages + stage
+    params = _floats(ctx, _PARAMS, (arms, int(ctx[_NPARAMS])))
+    state = _floats(ctx, _STATE, (arms, int(ctx[_NSTATE])))
+    qpos = _floats(ctx, _QPOS, (arms, links))
+    qvel = _floats(ctx, _QVEL, (arms, links))
+    act = _floats(ctx, _ACT, (arms, 2))
+    ctrl = _floats(ctx, _CTRL, (arms, nu))
+    v_ref = _floats(ctx, _VREF, (arms, int(ctx[_VROWS]), 2))
+    active = numba.carray(_bool_pointer(np.intp(ctx[_ACTIVE])), (arms,))
+    tau = _floats(ctx, _TAU, (arms, links))
+    diag = _floats(ctx, _DIAG, (arms, int(ctx[_NDIAG])))
+    seen = _floats(ctx, _SEEN, (arms, 2 * links))
+    noise_rows = int(ctx[_NOISE_ROWS])
+    noise_q = _floats(ctx, _NOISE_Q, (arms, noise_rows, links))
+    noise_qd = _floats(ctx, _NOISE_QD, (arms, noise_rows, links))
+    noise_row = int(ctx[_ROW]) - int(ctx[_NOISE_FIRST])
+    for b in range(arms):
+        if not active[b]:
+            continue
+        view = seen[b]  # the state at this stage, with the step's sensor noise held over it
+        for i in range(links):
+            view[i] = qpos[b, i]
+            view[links + i] = qvel[b, i]
+        if noise_rows > 0:
+            for i in range(links):
+                view[i] += noise_q[b, noise_row, i]
+                view[links + i] += noise_qd[b, noise_row, i]
+        law_state = state[b]
+        law_state[0] = act[b, 0]
+        law_state[1] = act[b, 1]
+        tip_pi_law(
+            params[b], law_state, v_ref[b, index], view[:links], view[links:], tau[b], diag[b]
+        )
+        for i in range(links):
+            ctrl[b, i] = tau[b, i]
+        ctrl[b, links] = law_state[2]  # the integrators' act' = the tip-velocity error
+        ctrl[b, links + 1] = law_state[3]
 
 
 class CallbackContext:

@@ -250,8 +250,9 @@ def test_energy_is_conserved_without_damping() -> None:
     energy = kinetic + potential
     assert kinetic.max() > 1e-4  # it did swing: the check is not trivially satisfied
     drift = np.max(np.abs(energy - energy[0]))
-    assert drift / kinetic.max() <= 1e-6
-    assert drift / abs(energy[0]) <= 1e-6
+    # measured 1.0e-12 and 2.9e-12 (the solver's rtol is 1e-12)
+    assert drift / kinetic.max() <= 1e-10
+    assert drift / abs(energy[0]) <= 1e-10
 
 
 def test_pads_approach_the_exact_formulation_as_they_stiffen() -> None:
@@ -270,8 +271,9 @@ def test_pads_approach_the_exact_formulation_as_they_stiffen() -> None:
             atol=1e-12,
         )
         gaps.append(np.max(np.abs(pads.q - exact.q)))
-    assert gaps[1] < gaps[0] / 10
-    assert gaps[1] < 1e-5
+    # the pads' error falls as 1/K: measured 6.4e-5 and 6.5e-7 rad, a ratio of 98
+    assert gaps[1] < gaps[0] / 50
+    assert gaps[1] < 2e-6
 
 
 def test_reference_refuses_controllers_it_does_not_model() -> None:

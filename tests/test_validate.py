@@ -1,9 +1,16 @@
 """MuJoCo against the bond-graph reference (`vlctrl validate`).
 
-The issue's bounds are tip <= 1e-6 m and joints <= 1e-5 rad over 2 s. The
-matrix below runs 0.2 s of each combination to stay within the suite's time;
-one full 2 s closed loop is checked here, and bench/bondgraph_timing.py and
+The matrix below runs 0.2 s of each combination to stay within the suite's
+time; one full 2 s closed loop is checked here, tests/test_headline_numbers.py
+pins the README's 2 s figure, and bench/bondgraph_timing.py and
 docs/validation.md have the full 2 s matrix.
+
+The bounds sit within about 100 times the agreement measured on 0.2 s
+(LSODA at rtol 1e-12 sets it): closed loops 1.4e-11 to 1.5e-10 m at the tip
+(bound 5e-9) and 2.8e-11 to 6.6e-10 rad at the joints (bound 3e-8), free
+motion 2.8e-13 to 5.6e-13 m (bound 5e-11) and 2.4e-13 to 1.2e-12 rad (bound
+1e-10). A 1 % error in the reference's rod inertias gives 1e-9 to 6e-6 m and
+1.5e-7 to 1.3e-5 rad on these cases, so every case fails on it.
 """
 
 from __future__ import annotations
@@ -20,40 +27,75 @@ from vlctrl.scenario.loading import scenario_from_mapping
 from vlctrl.scenario.specs import Scenario
 from vlctrl.studies.validation import validate, validation_record
 
-TIP_BOUND_M = 1e-6
-JOINT_BOUND_RAD = 1e-5
+# closed loop (the virtual-link controller on a reference), 0.2 s
+TIP_BOUND_M = 5e-9
+JOINT_BOUND_RAD = 3e-8
+# free motion under gravity: no controller, so only the two integrators differ
+FREE_TIP_BOUND_M = 5e-11
+FREE_JOINT_BOUND_RAD = 1e-10
 
 
-def scenario(links: int, plane: str, gains: str | None, duration: float) -> Scenario:
+def scenario(
+    links: int, plane: str, gains: str | None, duration: float, trajectory: str = "circle"
+) -> Scenario:
     mapping: dict[str, Any] = {
         "arm": {"links": links, "plane": plane},
         "sim": {"duration": duration, "window": [0.0]},
+        "trajectory": {"name": trajectory},
     }
     if gains is not None:
         mapping["controller"] = {"gains": gains}
     return scenario_from_mapping(mapping)
 
 
-@pytest.mark.parametrize("gains", [None, "paper", "tuned"], ids=["free", "paper", "tuned"])
-@pytest.mark.parametrize("plane", ["horizontal", "vertical"])
+# (plane, gains, trajectory): gains None is free motion. Free motion in the horizontal plane
+# starts at rest and stays there (gravity along the hinges, zero torque, and no way to give
+# the arm an initial velocity through a scenario), so the horizontal plane runs a third
+# closed loop, the figure-eight, instead.
+CASES = [
+    ("horizontal", "paper", "circle"),
+    ("horizontal", "tuned", "circle"),
+    ("horizontal", "paper", "eight"),
+    ("vertical", None, "circle"),
+    ("vertical", "paper", "circle"),
+    ("vertical", "tuned", "circle"),
+]
+
+
+@pytest.mark.parametrize(
+    ("plane", "gains", "trajectory"),
+    CASES,
+    ids=[f"{p}-{g or 'free'}-{t}" for p, g, t in CASES],
+)
 @pytest.mark.parametrize("links", [3, 5])
-def test_exact_reference_tracks_mujoco(links: int, plane: str, gains: str | None) -> None:
-    result = validate(scenario(links, plane, gains, 0.2), controller=gains is not None)
+def test_exact_reference_tracks_mujoco(
+    links: int, plane: str, gains: str | None, trajectory: str
+) -> None:
+    result = validate(scenario(links, plane, gains, 0.2, trajectory), controller=gains is not None)
     assert result.mujoco.status == "completed"
-    assert result.max_tip_deviation_m <= TIP_BOUND_M
-    assert result.max_joint_deviation_rad <= JOINT_BOUND_RAD
-    moved = np.max(np.abs(result.reference.q - result.reference.q[0]))
-    if gains is None and plane == "horizontal":
-        assert moved == 0.0  # at rest with no gravity in the plane: nothing to compare but that
-    else:
-        assert moved > 1e-4  # the arm moved far more than the bound: the check can fail
+    assert result.mujoco.steps == 2000
+    tip_bound, joint_bound = (
+        (FREE_TIP_BOUND_M, FREE_JOINT_BOUND_RAD)
+        if gains is None
+        else (TIP_BOUND_M, JOINT_BOUND_RAD)
+    )
+    assert result.max_tip_deviation_m <= tip_bound
+    assert result.max_joint_deviation_rad <= joint_bound
+    # The arm moved far more than the bounds (measured: joints 0.019-0.36 rad, tip 2-69 mm),
+    # so the comparison is between two moving arms, not two arms at rest.
+    ref = result.reference
+    assert np.max(np.abs(ref.q - ref.q[0])) > 1e-2
+    assert np.max(np.linalg.norm(ref.tip - ref.tip[0], axis=-1)) > 1e-3
+    assert np.max(np.abs(result.mujoco.q - result.mujoco.q[0])) > 1e-2
 
 
 def test_two_seconds_of_the_closed_loop_stay_within_the_bounds() -> None:
+    # Measured 3.5e-10 m and 1.3e-8 rad (the joint deviation grows over the run, from
+    # 6.6e-10 rad at 0.2 s): bounds 29 and 7.6 times those.
     result = validate(scenario(3, "vertical", "tuned", 2.0))
     assert result.mujoco.steps == 20_000
-    assert result.max_tip_deviation_m <= TIP_BOUND_M
-    assert result.max_joint_deviation_rad <= JOINT_BOUND_RAD
+    assert result.max_tip_deviation_m <= 1e-8
+    assert result.max_joint_deviation_rad <= 1e-7
     # the reference's own integrated tip agrees with its angles' tip: its solver error is small
     record = validation_record(result)
     assert record["formulation"] == "exact"

@@ -52,6 +52,18 @@ def test_every_baseline_is_registered_with_a_gain_space() -> None:
         assert name in TUNED_GAINS, f"run `vlctrl tune {name}` and store it in vlctrl/gains.py"
 
 
+# The larger of the x and y RMS errors [mm] of each baseline on the 0.6 s circle below, as
+# measured; the test holds each within 1.5x either way.
+MEASURED_RMS_MM = {
+    "jacobian-transpose": 0.004735,
+    "virtual-link-posture": 0.004819,
+    "resolved-rate": 0.001019,
+    "damped-least-squares": 0.001146,
+    "operational-space": 3.918e-06,
+    "mink": 0.002777,
+}
+
+
 @pytest.mark.parametrize("name", BASELINES)
 def test_each_baseline_tracks_the_circle_with_tuned_gains(name: str) -> None:
     _needs(name)
@@ -60,7 +72,8 @@ def test_each_baseline_tracks_the_circle_with_tuned_gains(name: str) -> None:
     )
     assert result.metrics.status == "completed"
     rms = result.metrics.rms_error_mm
-    assert rms["x"] < 0.1 and rms["y"] < 0.1, rms
+    measured = MEASURED_RMS_MM[name]
+    assert measured / 1.5 < max(rms.values()) < 1.5 * measured, rms
     parameters = result.prepared.controller.parameters()
     first, second = GAIN_SPACES[name].parameter_names
     assert parameters[first] == TUNED_GAINS[name].kp
@@ -74,7 +87,8 @@ def test_operational_space_with_the_exact_model_tracks_to_ten_micrometres() -> N
         )
     )
     rms = result.metrics.rms_error_mm
-    assert rms["x"] < 0.01 and rms["y"] < 0.01, rms
+    # measured 3.92e-6 / 3.34e-6 mm
+    assert 2.6e-6 < rms["x"] < 5.9e-6 and 2.2e-6 < rms["y"] < 5.0e-6, rms
     # The same controller with a 20 % wrong model is measurably worse: the model matters.
     wrong = run_scenario(
         short_scenario(
@@ -86,7 +100,8 @@ def test_operational_space_with_the_exact_model_tracks_to_ten_micrometres() -> N
             sim={"duration": 0.6},
         )
     )
-    assert max(wrong.metrics.rms_error_mm.values()) > 2 * max(rms.values())
+    # measured 0.00191 mm, 490 times the exact model's
+    assert max(wrong.metrics.rms_error_mm.values()) > 200 * max(rms.values())
 
 
 @pytest.mark.parametrize("arm", [{}, UNEQUAL_ARM])

@@ -128,8 +128,9 @@ def test_substeps_keep_the_control_step_and_refine_the_physics() -> None:
     assert two.prepared.model.opt.timestep == pytest.approx(one.prepared.model.opt.timestep / 2)
     assert one.recording.steps == two.recording.steps == 5000
     np.testing.assert_allclose(one.recording.t, two.recording.t)
-    # RK4 at 1e-4 s is converged for this arm: halving the physics step changes nothing visible
-    np.testing.assert_allclose(one.recording.q, two.recording.q, rtol=0, atol=1e-9)
+    # RK4 at 1e-4 s is converged for this arm: halving the physics step changes the joint
+    # angles by 6.8e-15 rad
+    np.testing.assert_allclose(one.recording.q, two.recording.q, rtol=0, atol=2e-14)
 
 
 def test_window_and_metrics_by_hand() -> None:

@@ -65,11 +65,14 @@ def test_metrics_from_tip_agree_with_metrics_json(run_dir: Path) -> None:
     for axis in ("x", "y"):
         full_max = written["max_abs_error_mm"][axis]
         # The log holds every 20th step of the same run: its max can only be lower,
-        # and on this smooth error it is within 0.1 % (bench/logging_overhead.py measures
-        # the 5 s cases: 4e-4 at the default 200 Hz).
+        # and on this smooth error it is within 2.3e-5 (x) and 1.8e-5 (y), its RMS within
+        # 9.4e-4 and 1.0e-4 (bench/logging_overhead.py measures the 5 s cases: 4e-4 at the
+        # default 200 Hz).
         assert metrics.max_abs_error_mm[axis] <= full_max
-        assert metrics.max_abs_error_mm[axis] == pytest.approx(full_max, rel=1e-3)
-        assert metrics.rms_error_mm[axis] == pytest.approx(written["rms_error_mm"][axis], rel=5e-3)
+        assert metrics.max_abs_error_mm[axis] == pytest.approx(full_max, rel=6e-5)
+        assert metrics.rms_error_mm[axis] == pytest.approx(
+            written["rms_error_mm"][axis], rel=2.5e-3
+        )
 
 
 def test_a_log_of_every_step_gives_the_run_metrics_exactly(tmp_path: Path) -> None:

@@ -47,12 +47,13 @@ def test_reproduction_json_has_every_case_plane_and_gain_set(reproduction: Path)
         assert r["paper_stated_error_mm"] == paper.STATED_ERRORS_MM[r["case"]]
         assert all(isinstance(v, float) for v in r["max_abs_error_mm"].values())
         assert r["gains"]["kp"] == (paper.KP if r["gain_set"] == "paper" else 300.0)
-    # the tuned gains are orders of magnitude better than Table III's, measured
+    # the tuned gains are orders of magnitude better than Table III's: measured ratios of the
+    # max errors 1.2e-3 (circle), 2.9e-4 (eight), 1.15e-3 (knot) on this short run
     by_key = {(r["case"], r["plane"], r["gain_set"]): r for r in records}
     for case in CASES:
         paper_run = by_key[(case.name, "horizontal", "paper")]["max_abs_error_mm"]
         tuned_run = by_key[(case.name, "horizontal", "tuned")]["max_abs_error_mm"]
-        assert max(tuned_run.values()) < 0.01 * max(paper_run.values())
+        assert 1e-4 < max(tuned_run.values()) / max(paper_run.values()) < 3e-3
 
 
 def test_report_has_every_section_and_only_measured_numbers(reproduction: Path) -> None:
@@ -86,8 +87,8 @@ def test_analysis_json_holds_the_floor_and_the_drift(reproduction: Path) -> None
     # the floor: halving dt halves the mean offset on the axis the reference starts along
     full = recorded["horizontal-eight-tuned"]["mean_error_mm"]["x"]
     half = recorded["half-dt-eight"]["mean_error_mm"]["x"]
-    assert 1.8 < full / half < 2.2
-    assert full == pytest.approx(-1e-4 / 2 * 0.1 * 1e3, rel=0.1)
+    assert 1.8 < full / half < 2.2  # measured 2.02
+    assert full == pytest.approx(-1e-4 / 2 * 0.1 * 1e3, rel=0.03)  # measured 1.1 % off
     for key in ("horizontal-circle-tuned", "drift-jacobian-transpose-tuned-horizontal"):
         assert recorded[key]["drift"]["samples"] >= 2
     sweep = json.loads((reproduction / "sweep.json").read_text())
@@ -132,11 +133,12 @@ def test_table_iii_crossover_is_kp_times_the_mobility() -> None:
     strong = loop.mobility_eigenvalues[0]
     crossover = loop.modal_margins[0]["crossover_rad_s"]
     # Kp * lambda is the crossover of lambda Kp / s; the joint damping pole (1 rad/s) bends it
-    assert crossover == pytest.approx(paper.KP * strong, rel=0.05)
+    # (measured 0.5 % below)
+    assert crossover == pytest.approx(paper.KP * strong, rel=0.015)
     assert loop.bandwidth_rad_s["x_continuous"] < paper.CIRCLE_OMEGA
     assert loop.bandwidth_rad_s["x_continuous"] == pytest.approx(
-        loop.bandwidth_rad_s["x_discrete"], rel=0.01
-    )
+        loop.bandwidth_rad_s["x_discrete"], rel=1e-3
+    )  # measured 4.3e-4 apart
     assert all(p.real < 0 for p in loop.poles_continuous)
 
 
@@ -150,9 +152,9 @@ def test_linear_prediction_matches_the_simulated_tuned_circle() -> None:
     predicted = predicted_error(loop.discrete, reference_for(scenario), (0.5, 1.0))
     simulated = run_scenario(scenario).metrics
     # x carries no start-up offset (v_ref,x(0) = 0); the linear loop holds q0, the arm moves
-    # along the circle: agreement within a factor of 2
+    # along the circle: agreement within a factor of 2 (measured 1.70)
     ratio = simulated.rms_error_mm["x"] / predicted["rms_error_mm"]["x"]
-    assert 0.5 < ratio < 2.0
+    assert 1.2 < ratio < 2.0
 
 
 def test_drift_samples_the_same_phase() -> None:

@@ -9,8 +9,8 @@ The bounds sit within about 100 times the agreement measured on 0.2 s
 (LSODA at rtol 1e-12 sets it): closed loops 1.4e-11 to 1.5e-10 m at the tip
 (bound 5e-9) and 2.8e-11 to 6.6e-10 rad at the joints (bound 3e-8), free
 motion 2.8e-13 to 5.6e-13 m (bound 5e-11) and 2.4e-13 to 1.2e-12 rad (bound
-1e-10). A 1 % error in the reference's rod inertias gives 1e-9 to 6e-6 m and
-1.5e-7 to 1.3e-5 rad on these cases, so every case fails on it.
+1e-10). A 1 % error in the reference's rod inertias gives 2e-9 to 6e-6 m and
+5.6e-7 to 1.3e-5 rad on these cases, so every case fails on it (on the joints).
 """
 
 from __future__ import annotations

@@ -22,6 +22,10 @@ dt = 1e-4 s, the default RK4 integrator unless a row says otherwise):
   local executor with as many workers, end to end (process pool, prepare,
   batches), in arm-steps per second and against running them one by one in
   the compiled loop (``closed loop`` above);
+- ``variants``: the continuous PI (``pi = "continuous"``, the law at every
+  RK4 stage through MuJoCo's control callback) and each condition (payload,
+  noise, torque limit, delay, friction, push), single run [us/step] and
+  batched, each as a ratio to the nominal digital run measured in turn;
 - ``controller``: the virtual-link law's own cost per step for N = 3, 5, 10,
   20, 50 links, the compiled kernel (`vlctrl.control.kernels.tip_pi_law`, called in
   a numba loop) and the numpy law (`TipPIController.torques` for one
@@ -42,6 +46,7 @@ script owns and rewrites on every run. A row whose piece is missing
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import platform
 import statistics
@@ -62,10 +67,10 @@ from vlctrl.control.tip_pi import TipPIController
 from vlctrl.results.outputs import atomic_write_json
 from vlctrl.results.records import versions
 from vlctrl.scenario.loading import scenario_from_mapping
-from vlctrl.scenario.specs import Scenario
+from vlctrl.scenario.specs import Conditions, Scenario
 from vlctrl.sim.batch import combined_model, run_batch
 from vlctrl.sim.loop import run_closed_loop
-from vlctrl.sim.runner import Prepared, prepare
+from vlctrl.sim.runner import Prepared, prepare, run_prepared
 from vlctrl.studies.sweep import run_many
 
 RESULTS = Path(__file__).resolve().parent / "results" / "perf.json"
@@ -121,13 +126,9 @@ def bare_c_us_per_step(prepared: Prepared) -> float:
 
 def closed_loop_us_per_step(prepared: Prepared, *, compiled: bool = True, steps: int = 0) -> float:
     steps = steps or prepared.scenario.sim.steps
-    recording = run_closed_loop(
-        prepared.model,
-        prepared.controller,
-        steps,
-        reference=prepared.reference,
-        compiled=compiled,
-    )
+    recording = run_prepared(prepared, compiled=compiled, steps=steps)
+    if compiled and recording.loop != "compiled":
+        raise RuntimeError("perf: the compiled loop did not run")
     return recording.wall_time_s / steps * 1e6
 
 
@@ -182,18 +183,74 @@ def single_run_rows(prepared: Prepared, repeats: int) -> dict[str, float]:
     return {key: statistics.median(values) for key, values in samples.items()}
 
 
-def batch_scenarios(arms: int, duration: float, integrator: str) -> list[Prepared]:
-    """``arms`` virtual-link runs of the paper's arm, each with its own gains."""
+def batch_scenarios(
+    arms: int, duration: float, integrator: str, **overrides: Any
+) -> list[Prepared]:
+    """``arms`` virtual-link runs of the paper's arm, each with its own gains.
+
+    ``overrides``: ``pi`` for the controller, ``conditions`` for the run.
+    """
     kp = np.geomspace(0.5, 300.0, arms)
-    return [
-        prepare(scenario(duration, integrator, gains={"kp": float(k), "ki": float(100 * k)}))
-        for k in kp
-    ]
+    conditions = overrides.pop("conditions", {})
+    out = []
+    for k in kp:
+        s = scenario(
+            duration, integrator, gains={"kp": float(k), "ki": float(100 * k)}, **overrides
+        )
+        out.append(prepare(dataclasses.replace(s, conditions=Conditions(**conditions))))
+    return out
 
 
-def batched_arm_steps_per_s(prepared: list[Prepared], threads: int) -> float:
+# The conditions whose cost is measured (the bench's presets are chosen in vlctrl.studies.bench).
+CONDITIONS: dict[str, dict[str, Any]] = {
+    "payload": {"payload_kg": 0.1},
+    "noise": {"noise_q_rad": 1e-5, "noise_qd_rad_s": 1e-3, "seed": 1},
+    "torque-limit": {"torque_limit_nm": (0.5,)},
+    "delay": {"delay_steps": 1},
+    "friction": {"friction_nm": 1e-4},
+    "push": {"tip_force_n": (0.1, 0.0), "tip_force_window_s": (0.1, 0.2)},
+}
+
+
+def variant_rows(duration: float, batch_duration: float, arms: int, threads: int, repeats: int
+                 ) -> dict[str, dict[str, float]]:  # fmt: skip
+    """The continuous PI and each condition against the nominal digital run, single and batched.
+
+    Each variant is measured in turn with the nominal run in every repetition;
+    the ratios are medians of the repetitions' ratios.
+    """
+    variants: dict[str, dict[str, Any]] = {"continuous PI": {"pi": "continuous"}}
+    variants.update({name: {"conditions": c} for name, c in CONDITIONS.items()})
+    nominal_single = prepare(scenario(duration))
+    nominal_batch = batch_scenarios(arms, batch_duration, "rk4")
+    out: dict[str, dict[str, float]] = {}
+    for name, overrides in variants.items():
+        conditions = overrides.get("conditions", {})
+        pi = {k: v for k, v in overrides.items() if k == "pi"}
+        base = scenario(duration, **pi)
+        single = prepare(dataclasses.replace(base, conditions=Conditions(**conditions)))
+        batch = batch_scenarios(arms, batch_duration, "rk4", **overrides)
+        closed_loop_us_per_step(single, steps=10)
+        run_batch(batch[:1])  # compile or load
+        single_ratio, batch_ratio, us = [], [], []
+        for _ in range(repeats):
+            us.append(closed_loop_us_per_step(single))
+            single_ratio.append(us[-1] / closed_loop_us_per_step(nominal_single))
+            rate = batched_arm_steps_per_s(batch, threads, check=False)
+            batch_ratio.append(batched_arm_steps_per_s(nominal_batch, threads) / rate)
+        out[name] = {
+            "us_per_step": statistics.median(us),
+            "single_over_nominal": statistics.median(single_ratio),
+            "batched_over_nominal": statistics.median(batch_ratio),
+        }
+    return out
+
+
+def batched_arm_steps_per_s(prepared: list[Prepared], threads: int, check: bool = True) -> float:
     runs = run_batch(prepared, threads=threads)
-    if any(run.mode != "batched" or run.metrics.diverged for run in runs):
+    if any(run.loop != "compiled" for run in runs):
+        raise RuntimeError("perf: the batch did not run compiled")
+    if check and any(run.mode != "batched" or run.metrics.diverged for run in runs):
         raise RuntimeError("a perf batch diverged: the gains of batch_scenarios are wrong")
     loop = sum(run.metrics.wall_time_s for run in runs)  # each arm's share of the loop
     return len(prepared) * prepared[0].scenario.sim.steps / loop
@@ -360,6 +417,7 @@ def main() -> None:
         one_by_one = closed_loop_us_per_step(single)
         sweep_ratios.append(sweep_rates[-1] * one_by_one * 1e-6)
 
+    variants = variant_rows(duration, batch_duration, args.arms, args.threads, repeats)
     costs = {n: controller_costs(n, repeats) for n in LINKS}
     reference = (
         {"exact": "skipped", "pads": "skipped"}
@@ -392,6 +450,7 @@ def main() -> None:
         "sweep": {"scenarios": args.sweep, "workers": args.threads, "duration_s": batch_duration},
         "sweep_arm_steps_per_s": statistics.median(sweep_rates),
         "sweep_over_one_by_one": statistics.median(sweep_ratios),
+        "variants": variants,
         "controller_us_per_step_by_links": {str(n): costs[n][0] for n in LINKS},
         "numpy_controller_us_per_step_by_links": {str(n): costs[n][1] for n in LINKS},
         "reference_wall_time_s_for_2s": reference,
@@ -443,6 +502,12 @@ def print_table(r: dict[str, Any]) -> None:
         f"{w['workers']} workers: {r['sweep_arm_steps_per_s']:.3g} arm-steps/s, "
         f"{r['sweep_over_one_by_one']:.1f} x one by one"
     )
+    print("\nvariants (virtual-link)       us/step   single x nominal   batched x nominal")
+    for name, row in r["variants"].items():
+        print(
+            f"  {name:26s} {row['us_per_step']:8.2f}   {row['single_over_nominal']:16.2f}"
+            f"   {row['batched_over_nominal']:17.2f}"
+        )
     print("\ncontroller's own cost   links:" + "".join(f"{n:>8}" for n in LINKS))
     compiled = r["controller_us_per_step_by_links"]
     numpy_law = r["numpy_controller_us_per_step_by_links"]

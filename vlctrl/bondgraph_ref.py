@@ -6,7 +6,9 @@ elements (`vlctrl.bondgraph`) whose MTF moduli are computed here, and
 integrated by scipy. What it shares with the MuJoCo run is the input, not
 the physics: the `ArmParams` (lengths, masses, rod inertias, armature,
 damping, plane, gravity, initial angles), the reference trajectory
-(`vlctrl.references.trajectories`) and the discrete PI (`vlctrl.control.pi.DiscretePI`).
+(`vlctrl.references.trajectories`) and, for the digital controller only, the
+discrete PI (`vlctrl.control.pi.DiscretePI`); the continuous PI is its own
+bond graph here (`pi_graph`), not `vlctrl.control.pi.ContinuousPI`.
 
 The plant (Fig. 2, Table II, for N links). Per joint i: a 1-junction of the
 relative joint rate theta_i' carrying the joint torque Se, the joint inertia
@@ -46,10 +48,39 @@ mu14, mu14 - mu16 (eq. 18) lead to the virtual tip, where the PI output
 (Fx, Fy) is an effort source. The joint torques are the efforts the graph
 returns to the rate sources, tau = S^T J_v^T F.
 
-The digital controller is a zero-order hold, as in the MuJoCo loop: at each
-control step t_k the torques are computed from the state at t_k and held
-while the solver integrates the plant across [t_k, t_k + dt] at tight
-tolerance (`simulate_reference`).
+The PI (Fig. 8), by the scenario's ``controller.pi``:
+
+* ``"tustin"``, the digital controller, is a zero-order hold, as in the
+  MuJoCo loop: at each control step t_k the torques are computed from the
+  state at t_k (the PI's force by `vlctrl.control.pi.DiscretePI`) and held
+  while the solver integrates the plant across [t_k, t_k + dt] at tight
+  tolerance, restarting at every step.
+* ``"continuous"``, the paper's controller as its bond-graph tool simulates
+  it: no sampling and no hold. The PI is a bond graph of its own
+  (`pi_graph`): per axis, a 0-junction forms the flow e = v_ref - v_tip
+  from two flow sources (the reference velocity at t and the plant graph's
+  own tip flow), and on e's 1-junction sit a C of compliance 1/Ki and an R
+  of resistance Kp, so the PI's effort is Kp e + Ki \int e dt: Kp + Ki/s is
+  the impedance of a damper and a spring. The C in integral causality *is*
+  Fig. 8's integrator, a state of the graph (its displacement, in metres).
+  The plant's states and the PI graph's are integrated together in one
+  `solve_ivp` over the whole run (`_ContinuousLoop`): at every evaluation
+  of the right-hand side the plant's flows, the PI graph and the controller
+  graph (`controller_graph` through `_TorqueReader`) give the torques at
+  that very (t, x).
+
+  Why a C, and not an integrator of the error junction's flow
+  (`BondGraph.integrate_flow`, as the joint angles are) or a state appended
+  to the ODE by hand: an integrate_flow state can only modulate MTFs, it
+  cannot put an effort Ki \int e on a bond, so the PI's output would have
+  to be formed outside the graph; the C gives the integral and its effort
+  with the core as it is, and its displacement is the state the SCAP and
+  the equations already know. The three graphs (plant, PI, controller) are
+  coupled by signals, the measured rates and tip flows in and the torques
+  out, as Fig. 8 draws the PI between the tip measurement and the virtual
+  tip's effort sources: joining the PI to the plant's tip junction by a
+  power bond would apply F at the real tip (the Jacobian-transpose law), not
+  through the virtual arm.
 """
 
 from __future__ import annotations
@@ -71,16 +102,18 @@ from vlctrl.bondgraph import (
     System,
     compile_graph,
     integrate,
+    integrate_rhs,
 )
 from vlctrl.control.pi import DiscretePI
 from vlctrl.errors import ConfigError
-from vlctrl.references.trajectories import check_reachable, make_trajectory
+from vlctrl.references.trajectories import Trajectory, check_reachable, make_trajectory
 from vlctrl.scenario.specs import ArmParams, Scenario
 
 __all__ = [
     "DEFAULT_PAD_STIFFNESS",
     "FORMULATIONS",
     "ArmModuli",
+    "PIReader",
     "ReferenceResult",
     "VirtualArmModuli",
     "arm_graph",
@@ -89,6 +122,8 @@ __all__ = [
     "controller_graph",
     "controller_system",
     "controller_torques",
+    "pi_graph",
+    "pi_system",
     "simulate_reference",
     "tip_from_angles",
 ]
@@ -472,6 +507,85 @@ class _TorqueReader:
         return -values.effort[self._bonds]
 
 
+def pi_graph(kp: float, ki: float) -> BondGraph:
+    r"""The PI of Fig. 8 in continuous time, as a bond graph: Kp + Ki/s as an impedance.
+
+    Per axis a (x, y): the flow sources ``v_ref_a`` (input ``vref_a``, the
+    reference tip velocity [m/s]) and ``v_tip_a`` (input ``vtip_a``, the
+    plant's tip flow [m/s], through the 1-junction ``tip_a``) meet at the
+    0-junction ``error_sum_a``, whose third bond carries the error
+    e = v_ref - v_tip to the 1-junction ``error_a``. On it sit the C
+    ``integral_a`` of compliance 1/Ki [m/N] and the R ``proportional_a`` of
+    resistance Kp [N s/m]: the C in integral causality is Fig. 8's integrator
+    (its displacement, state ``q:integral_a``, is the integral of e [m], and
+    its effort Ki times it), the R the proportional path, and the common
+    effort of ``error_sum_a`` is the PI output F_a = Kp e + Ki \int e dt [N]
+    (`PIReader`). With Ki = 0 there is no integrator and no C.
+
+    Args:
+        kp: Proportional gain Kp [N s/m] (>= 0).
+        ki: Integral gain Ki [N/m] (>= 0).
+    """
+    for name, value in (("kp", kp), ("ki", ki)):
+        if not (math.isfinite(value) and value >= 0):
+            raise ConfigError(f"PI gain {name} must be finite and non-negative, got {value!r}")
+    g = BondGraph("pi")
+    for axis in ("x", "y"):
+        g.sf(f"v_ref_{axis}", input=f"vref_{axis}")
+        g.sf(f"v_tip_{axis}", input=f"vtip_{axis}")
+        g.zero(f"error_sum_{axis}")
+        g.one(f"tip_{axis}")
+        g.one(f"error_{axis}")
+        g.connect(f"v_ref_{axis}", f"error_sum_{axis}")
+        g.connect(f"v_tip_{axis}", f"tip_{axis}")
+        g.connect(f"error_sum_{axis}", f"tip_{axis}")
+        g.connect(f"error_sum_{axis}", f"error_{axis}")
+        if ki > 0:
+            g.connect(f"error_{axis}", g.compliance(f"integral_{axis}", 1.0 / ki))
+        g.connect(f"error_{axis}", g.resistance(f"proportional_{axis}", kp))
+    return g
+
+
+def pi_system(kp: float, ki: float) -> System:
+    """The compiled PI graph (`pi_graph`); its states are the integrals ``q:integral_x/y`` [m]."""
+    return compile_graph(pi_graph(kp, ki))
+
+
+class PIReader:
+    """Evaluates the PI graph: force and integral rates from the integrals and the velocities.
+
+    Args:
+        system: The compiled `pi_graph`.
+    """
+
+    def __init__(self, system: System) -> None:
+        self.system = system
+        graph, names = system.graph, system.input_names
+        self.states = len(system.state_names)
+        self._inputs = [names.index(f"{kind}_{axis}") for kind in ("vref", "vtip") for axis in "xy"]
+        self._force_bonds = [
+            _bond_between(graph, f"error_sum_{axis}", f"error_{axis}") for axis in "xy"
+        ]
+        # the integrators' rates, in state order: the flow into each C
+        self._rate_bonds = [
+            graph.bonds_of(name.removeprefix("q:"))[0].index for name in system.state_names
+        ]
+
+    def __call__(
+        self, integral: ArrayLike, v_ref: ArrayLike, v_tip: ArrayLike
+    ) -> tuple[FloatArray, FloatArray]:
+        """(F [N] ``(2,)``, integral rates [m/s]) at the integrals [m] and velocities [m/s]."""
+        u = np.empty(4)
+        u[self._inputs] = np.concatenate([np.asarray(v_ref, float), np.asarray(v_tip, float)])
+        values = self.system.bond_values(np.asarray(integral, dtype=float), u)
+        return values.effort[self._force_bonds], values.flow[self._rate_bonds]
+
+
+def _bond_between(graph: BondGraph, tail: str, head: str) -> int:
+    (bond,) = [b for b in graph.bonds_of(tail) if b.head == head]
+    return bond.index
+
+
 # ---------------------------------------------------------------------------
 # The reference run
 
@@ -480,7 +594,9 @@ class _TorqueReader:
 class ReferenceResult:
     """A reference run, sampled at the control steps like `vlctrl.sim.loop.Recording`.
 
-    Row k holds the state at t[k] = k dt and the torque held over [t[k], t[k] + dt].
+    Row k holds the state at t[k] = k dt and the torque of the law at that
+    state: held over [t[k], t[k] + dt] by the digital PI, the instantaneous
+    torque of the continuous one.
 
     Attributes:
         t: Times [s], ``(K,)``.
@@ -495,6 +611,10 @@ class ReferenceResult:
         nfev: Right-hand-side evaluations in total.
         pad_stiffness: [N/m] (None for exact).
         pad_damping: [N*s/m] as given (None: critical).
+        pi: The PI that ran, ``"tustin"`` or ``"continuous"`` (None: free motion).
+        integral: The PI's integral of the tip-velocity error at t[k] [m],
+            ``(K, 2)`` (None: free motion): the digital PI's running sum, or
+            the continuous PI graph's C displacements.
     """
 
     t: FloatArray
@@ -509,6 +629,81 @@ class ReferenceResult:
     nfev: int
     pad_stiffness: float | None = None
     pad_damping: float | None = None
+    pi: str | None = None
+    integral: FloatArray | None = None
+
+
+class _ContinuousLoop:
+    r"""The closed loop of Figs. 2 and 8 in continuous time: one ODE, no sampling, no hold.
+
+    Its state is the plant graph's states followed by the PI graph's
+    integrals. At every evaluation of the right-hand side at (t, x): the
+    plant's flows give the joint rates and the tip flows v_tip (the graph's
+    own, ``v_tip_x``/``v_tip_y``); the PI graph gives F from v_ref(t) - v_tip
+    and its integrals, and the integrals' rates; the controller graph turns
+    F into joint torques at the plant's angles and rates; the plant graph
+    gives its state derivative under those torques. The three graphs are
+    coupled by signals (measured rates and tip flows in, torques out), as
+    Fig. 8 draws its PI block between the tip measurement and the virtual
+    tip's effort sources.
+    """
+
+    def __init__(
+        self, plant: System, pi: PIReader, torques: _TorqueReader, reference: Trajectory
+    ) -> None:
+        self.plant, self.pi, self.torques, self.reference = plant, pi, torques, reference
+        graph, names, n = plant.graph, plant.state_names, torques.n
+        self.size = len(names)
+        self.theta = [names.index(f"theta{i + 1}") for i in range(n)]
+        self.joint_bonds = [graph.bonds_of(f"armature{i + 1}")[0].index for i in range(n)]
+        self.tip_bonds = [graph.bonds_of(f"load_{axis}")[0].index for axis in ("x", "y")]
+        self.torque_inputs = [plant.input_names.index(f"tau{i + 1}") for i in range(n)]
+        self._u = np.zeros(len(plant.input_names))
+
+    def law(self, t: float, y: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """(joint rates [rad/s], torques [N m], F [N], integral rates [m/s]) at (t, y)."""
+        x, integral = y[: self.size], y[self.size :]
+        flows = self.plant.flows(x)
+        rates = flows[self.joint_bonds]
+        force, integral_rates = self.pi(integral, self.reference.velocity(t), flows[self.tip_bonds])
+        tau = self.torques(x[self.theta], rates, force)
+        return rates, tau, force, integral_rates
+
+    def rhs(self, t: float, y: FloatArray) -> FloatArray:
+        """dy/dt: the law evaluated at this very (t, y), then the plant under its torques."""
+        _, tau, _, integral_rates = self.law(t, y)
+        self._u[self.torque_inputs] = tau
+        return np.concatenate([self.plant.derivative(y[: self.size], self._u), integral_rates])
+
+    def run(
+        self, x0: FloatArray, t_grid: FloatArray, settings: SolverSettings
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, int]:
+        """Integrate from plant state ``x0`` with zero integrals over ``t_grid``, in one solve.
+
+        Returns the plant states ``(K, n_x)``, joint rates and torques ``(K, N)``
+        and integrals ``(K, 2)`` [m] at the grid times, and the evaluations used.
+        """
+        y0 = np.concatenate([x0, np.zeros(self.pi.states)])
+        steps, links = t_grid.shape[0], len(self.theta)
+        if steps > 1:
+            run = integrate_rhs(
+                self.rhs,
+                y0,
+                (0.0, float(t_grid[-1])),
+                settings,
+                t_eval=t_grid,
+                label=f"{self.plant.graph.name} + Fig. 8 (continuous PI)",
+            )
+            ys, nfev = run.x, run.nfev
+        else:
+            ys, nfev = y0[None, :], 0
+        rates, tau = np.empty((steps, links)), np.empty((steps, links))
+        for k in range(steps):
+            rates[k], tau[k], _, _ = self.law(float(t_grid[k]), ys[k])
+        integral = np.zeros((steps, 2))
+        if self.pi.states:
+            integral[:] = ys[:, self.size :]
+        return ys[:, : self.size], rates, tau, integral, nfev
 
 
 def check_modelled_controller(scenario: Scenario) -> None:
@@ -537,8 +732,10 @@ def simulate_reference(
         scenario: Arm, trajectory, controller gains and split, dt and duration
             (the integrator and substeps settings are MuJoCo's and unused).
         formulation: ``"exact"`` (I-field) or ``"pads"`` (soft pads).
-        controller: True: the virtual-link controller (Fig. 8) as a
-            zero-order hold at dt; False: free motion with zero torque.
+        controller: True: the virtual-link controller (Fig. 8) with the
+            scenario's PI (``controller.pi``: ``"tustin"``, a zero-order hold
+            at dt; ``"continuous"``, the PI graph integrated with the plant in
+            one solve); False: free motion with zero torque.
         rtol, atol: Solver tolerances (atol in each state's unit: kg m^2/s, rad, m).
         pad_stiffness, pad_damping: See `arm_graph` (pads only).
         method: ``LSODA`` (default: it switches to BDF where the stiff pads
@@ -576,6 +773,7 @@ def simulate_reference(
     jacobian = JacobianCache(plant, settings.jacobian_every)
     start = time.perf_counter()
     nfev = 0
+    integral: FloatArray | None
     if not controller:
         if steps > 1:
             run = integrate(
@@ -588,27 +786,35 @@ def simulate_reference(
         spec = scenario.controller
         reference = make_trajectory(scenario.trajectory.name, scenario.trajectory.params, start_tip)
         check_reachable(reference, arm.lengths, scenario.sim.duration, dt)
-        v_ref = np.asarray(reference.velocity(t_grid), dtype=float).reshape(steps, 2)
-        pi = DiscretePI.from_gains(spec.gains.kp, spec.gains.ki, dt)
         torques = _TorqueReader(controller_system(arm.lengths, spec.resolved_split(n)))
-        states = np.empty((steps, len(names)))
-        rates = np.empty((steps, n))
-        integral = np.zeros(2)
-        u = np.zeros(len(plant.input_names))
-        for k in range(steps):
-            states[k] = x
-            flows = plant.flows(x)
-            rates[k] = flows[joint_bonds]
-            tip_velocity_error = v_ref[k] - flows[tip_bonds]
-            force = pi.output(tip_velocity_error, integral)
-            integral = integral + dt * tip_velocity_error
-            tau[k] = torques(x[theta_idx], rates[k], force)
-            u[torque_inputs] = tau[k]
-            t_k = float(t_grid[k])
-            step = integrate(plant, x, (t_k, t_k + dt), u, settings, jacobian=jacobian)
-            x, nfev = step.x[-1], nfev + step.nfev
+        if spec.pi == "continuous":
+            loop = _ContinuousLoop(
+                plant, PIReader(pi_system(spec.gains.kp, spec.gains.ki)), torques, reference
+            )
+            states, rates, tau, integral, nfev = loop.run(x, t_grid, settings)
+        else:
+            v_ref = np.asarray(reference.velocity(t_grid), dtype=float).reshape(steps, 2)
+            pi = DiscretePI.from_gains(spec.gains.kp, spec.gains.ki, dt)
+            states = np.empty((steps, len(names)))
+            rates = np.empty((steps, n))
+            integral = np.zeros((steps, 2))
+            u = np.zeros(len(plant.input_names))
+            for k in range(steps):
+                states[k] = x
+                flows = plant.flows(x)
+                rates[k] = flows[joint_bonds]
+                tip_velocity_error = v_ref[k] - flows[tip_bonds]
+                force = pi.output(tip_velocity_error, integral[k])
+                if k + 1 < steps:
+                    integral[k + 1] = integral[k] + dt * tip_velocity_error
+                tau[k] = torques(x[theta_idx], rates[k], force)
+                u[torque_inputs] = tau[k]
+                t_k = float(t_grid[k])
+                step = integrate(plant, x, (t_k, t_k + dt), u, settings, jacobian=jacobian)
+                x, nfev = step.x[-1], nfev + step.nfev
     if not controller:
         rates = np.array([plant.flows(row)[joint_bonds] for row in states])
+        integral = None
     wall = time.perf_counter() - start
     return ReferenceResult(
         t=t_grid,
@@ -623,4 +829,6 @@ def simulate_reference(
         nfev=nfev + jacobian.evaluations,
         pad_stiffness=pad_stiffness if formulation == "pads" else None,
         pad_damping=pad_damping if formulation == "pads" else None,
+        pi=scenario.controller.pi if controller else None,
+        integral=integral,
     )

@@ -23,6 +23,7 @@ from vlctrl.bondgraph.integrate import (
     JacobianCache,
     SolverSettings,
     integrate,
+    integrate_rhs,
 )
 
 __all__ = [
@@ -46,4 +47,5 @@ __all__ = [
     "compile_system",
     "derive_ifield",
     "integrate",
+    "integrate_rhs",
 ]

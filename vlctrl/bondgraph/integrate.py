@@ -9,10 +9,16 @@ jump there), so for the implicit methods a `JacobianCache` carries a
 finite-difference Jacobian across steps and refreshes it every
 ``jacobian_every`` steps, or at once when the solver asks twice in one step
 (its Newton iteration did not converge).
+
+`integrate_rhs` is the same solver call on any right-hand side: a closed
+loop of several graphs coupled by signals (the continuous controller of
+`vlctrl.bondgraph_ref`), whose inputs are not held but computed from the
+state at every evaluation.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,7 +28,14 @@ from scipy.integrate import solve_ivp
 from vlctrl.bondgraph.evaluate import System
 from vlctrl.errors import BondGraphError, ConfigError
 
-__all__ = ["METHODS", "IntegrationResult", "JacobianCache", "SolverSettings", "integrate"]
+__all__ = [
+    "METHODS",
+    "IntegrationResult",
+    "JacobianCache",
+    "SolverSettings",
+    "integrate",
+    "integrate_rhs",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -152,16 +165,45 @@ def integrate(
     def rhs(_t: float, x: FloatArray) -> FloatArray:
         return system.derivative(x, u_)
 
-    evaluate_at = np.array([t_span[1]]) if t_eval is None else np.asarray(t_eval, dtype=float)
-    options: dict[str, object] = {}
+    jac: Callable[[float, FloatArray], FloatArray] | None = None
     if jacobian is not None and settings.method != "LSODA":
         jacobian.start_call()
         cache = jacobian
 
-        def jac(_t: float, x: FloatArray) -> FloatArray:
+        def cached(_t: float, x: FloatArray) -> FloatArray:
             return cache(x, u_)
 
-        options["jac"] = jac
+        jac = cached
+    return integrate_rhs(rhs, x0, t_span, settings, t_eval=t_eval, label=system.graph.name, jac=jac)
+
+
+def integrate_rhs(
+    rhs: Callable[[float, FloatArray], FloatArray],
+    x0: ArrayLike,
+    t_span: tuple[float, float],
+    settings: SolverSettings | None = None,
+    *,
+    t_eval: ArrayLike | None = None,
+    label: str = "the system",
+    jac: Callable[[float, FloatArray], FloatArray] | None = None,
+) -> IntegrationResult:
+    """Integrate x' = ``rhs(t, x)`` from ``x0`` over ``t_span`` with `solve_ivp`.
+
+    Args:
+        rhs: The right-hand side, ``(t [s], x (n,)) -> x' (n,)``.
+        x0: Initial state, ``(n,)``.
+        t_span: (start, end) [s].
+        settings: Solver settings (defaults: LSODA, rtol 1e-12, atol 1e-14).
+        t_eval: Times to return (default: only the end).
+        label: What is integrated, for the error message.
+        jac: Optional Jacobian ``(t, x) -> (n, n)`` (Radau and BDF).
+
+    Raises:
+        BondGraphError: the solver failed (says why).
+    """
+    settings = settings or SolverSettings()
+    evaluate_at = np.array([t_span[1]]) if t_eval is None else np.asarray(t_eval, dtype=float)
+    options: dict[str, object] = {} if jac is None else {"jac": jac}
     solution = solve_ivp(
         rhs,
         t_span,
@@ -176,8 +218,7 @@ def integrate(
     if not solution.success:
         where = float(solution.t[-1]) if solution.t.size else t_span[0]
         raise BondGraphError(
-            f"{settings.method} failed on {system.graph.name} at t = {where:.6g} s: "
-            f"{solution.message}"
+            f"{settings.method} failed on {label} at t = {where:.6g} s: {solution.message}"
         )
     nfev = int(solution.nfev)
     return IntegrationResult(t=solution.t, x=solution.y.T.copy(), nfev=nfev)

@@ -5,8 +5,12 @@
 `vlctrl.bondgraph_ref.simulate_reference`, both sampled at the control steps,
 and measures how far apart they are: the tip (MuJoCo's from
 `vlctrl.arm.kinematics.tip_position` on its joint angles, the reference's from
-its own integrated tip velocity) and the joint angles. `write_validation`
-writes ``validation.json`` and ``validation.png``.
+its own integrated tip velocity) and the joint angles. The scenario's
+``controller.pi`` picks the controller on both sides: ``"tustin"``, the
+digital PI held over each step, or ``"continuous"``, the paper's PI as a
+state of the closed loop (MuJoCo's control callback at each RK4 stage; the
+reference's PI bond graph inside one solve). `write_validation` writes
+``validation.json`` (with ``"pi"``) and ``validation.png``.
 """
 
 from __future__ import annotations
@@ -172,6 +176,7 @@ def validation_record(v: Validation) -> dict[str, Any]:
         "trajectory": s.trajectory.name if v.controller else None,
         "gains": {"kp": gains.kp, "ki": gains.ki, "name": gains.name} if v.controller else None,
         "split": s.controller.resolved_split(s.arm.links) if v.controller else None,
+        "pi": s.controller.pi if v.controller else None,
         "duration_s": s.sim.duration,
         "dt_s": s.sim.dt,
         "steps_compared": steps,
@@ -237,7 +242,11 @@ def write_plot(path: Path, v: Validation) -> Path:
     paths.set_aspect("equal", adjustable="datalim")
     paths.legend()
     s = v.scenario
-    what = "free motion" if not v.controller else f"{s.controller.name}, {s.trajectory.name}"
+    what = (
+        "free motion"
+        if not v.controller
+        else f"{s.controller.name} ({s.controller.pi} PI), {s.trajectory.name}"
+    )
     paths.set_title(f"{s.arm.links} links, {s.arm.plane} plane, {what}")
     t = v.mujoco.t
     floor = 1e-16  # log axes cannot show an exact zero

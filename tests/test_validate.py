@@ -82,6 +82,7 @@ def test_cli_writes_the_record_and_the_plot(tmp_path: Path) -> None:
     assert record["duration_s"] == 0.02
     assert record["plane"] == "vertical"
     assert record["controller"] == "virtual-link"
+    assert record["pi"] == "tustin"  # the default: the digital PI, held over each step
     assert record["reference"]["method"] == "LSODA"
     assert record["reference"]["rtol"] == 1e-12
     assert record["max_tip_deviation_m"] < TIP_BOUND_M

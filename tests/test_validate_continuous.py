@@ -57,7 +57,7 @@ def test_the_pi_graph_is_kp_plus_ki_over_s() -> None:
         np.testing.assert_allclose(force, 300.0 * (v_ref - v_tip) + 3e5 * integral, rtol=1e-14)
         np.testing.assert_allclose(rates, v_ref - v_tip, rtol=1e-14)
     proportional = PIReader(pi_system(0.5, 0.0))  # Ki = 0: no integrator, no state
-    assert proportional.states == 0
+    assert proportional.n_states == 0
     force, rates = proportional([], [0.1, -0.2], [0.3, 0.1])
     np.testing.assert_allclose(force, [-0.1, -0.15], rtol=1e-14)
     assert rates.shape == (0,)

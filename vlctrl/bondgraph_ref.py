@@ -556,12 +556,15 @@ class PIReader:
 
     Args:
         system: The compiled `pi_graph`.
+
+    Attributes:
+        n_states: The graph's integrator states: 2, or 0 with Ki = 0.
     """
 
     def __init__(self, system: System) -> None:
         self.system = system
         graph, names = system.graph, system.input_names
-        self.states = len(system.state_names)
+        self.n_states = len(system.state_names)
         self._inputs = [names.index(f"{kind}_{axis}") for kind in ("vref", "vtip") for axis in "xy"]
         self._force_bonds = [
             _bond_between(graph, f"error_sum_{axis}", f"error_{axis}") for axis in "xy"
@@ -683,7 +686,7 @@ class _ContinuousLoop:
         Returns the plant states ``(K, n_x)``, joint rates and torques ``(K, N)``
         and integrals ``(K, 2)`` [m] at the grid times, and the evaluations used.
         """
-        y0 = np.concatenate([x0, np.zeros(self.pi.states)])
+        y0 = np.concatenate([x0, np.zeros(self.pi.n_states)])
         steps, links = t_grid.shape[0], len(self.theta)
         if steps > 1:
             run = integrate_rhs(
@@ -701,7 +704,7 @@ class _ContinuousLoop:
         for k in range(steps):
             rates[k], tau[k], _, _ = self.law(float(t_grid[k]), ys[k])
         integral = np.zeros((steps, 2))
-        if self.pi.states:
+        if self.pi.n_states:
             integral[:] = ys[:, self.size :]
         return ys[:, : self.size], rates, tau, integral, nfev
 

@@ -151,7 +151,7 @@ def test_exact_dynamics_match_mujoco_at_random_states(links: int, plane: str) ->
         at = {f"theta{i + 1}": q[i] for i in range(links)}
         x = system.state_from(at, flows={f"armature{i + 1}": qd[i] for i in range(links)})
         np.testing.assert_allclose(system.mass_matrix(x), mass, rtol=1e-12, atol=1e-18)
-        dx = system.derivative(x, tau)
+        dx = system.derivative(x, np.concatenate([tau, [0.0, 0.0]]))  # no push
         np.testing.assert_allclose(dx[angles], qd, rtol=1e-13)
         h = 1e-7
         ahead = system.mass_matrix(
@@ -173,7 +173,8 @@ def test_the_dependent_efforts_are_newtons_law_at_the_cgs() -> None:
         {f"theta{i + 1}": a for i, a in enumerate(arm.initial_angles)},
         flows={"armature1": 0.5, "armature2": -1.0, "armature3": 2.0},
     )
-    tau = np.array([0.002, -0.001, 0.0005])
+    assert system.input_names == ("tau1", "tau2", "tau3", "push_x", "push_y")
+    tau = np.array([0.002, -0.001, 0.0005, 0.0, 0.0])  # the joint torques, no push
     dt = 1e-6
     ahead = system.flows(x + dt * system.derivative(x, tau))
     behind = system.flows(x - dt * system.derivative(x, tau))

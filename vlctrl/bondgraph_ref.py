@@ -81,10 +81,34 @@ The PI (Fig. 8), by the scenario's ``controller.pi``:
   tip's effort sources: joining the PI to the plant's tip junction by a
   power bond would apply F at the real tip (the Jacobian-transpose law), not
   through the virtual arm.
+
+A run's conditions (`vlctrl.scenario.specs.Conditions`) that the reference
+models, each in the graph or the loop where Figs. 2 and 8 put it:
+
+* the payload, a point mass at the tip: an I on each of the tip's velocity
+  1-junctions (Fig. 2 puts each link's mass on its CG velocity junctions;
+  the tip's are drawn at the top), its weight an Se on the y junction in the
+  vertical plane, its rotational inertia on the last link's angular
+  velocity; with pads it hangs from the tip through a pad of its own;
+* the push: the effort sources ``load_x``/``load_y`` on the same junctions
+  (zero: the free tip), held over each control step on which
+  t0 <= t_k < t1, as MuJoCo's loop switches xfrc_applied; the solver
+  restarts where it switches;
+* torque limits: the joint torque Se saturated, as MuJoCo's ctrlrange does;
+* delay: the digital controller at t_k sees the reference's own state of
+  t_{k-K} (the initial state before that);
+* speed: the reference trajectory's rate.
+
+It refuses joint friction (MuJoCo's frictionloss is a regularised
+constraint, not the ideal Coulomb friction a bond graph's R would be: the
+comparison would measure MuJoCo's softening) and sensor noise (it would
+need MuJoCo's own samples); see `check_modelled_conditions` and
+docs/validation.md for the measurements behind both.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -106,26 +130,36 @@ from vlctrl.bondgraph import (
 )
 from vlctrl.control.pi import DiscretePI
 from vlctrl.errors import ConfigError
-from vlctrl.references.trajectories import Trajectory, check_reachable, make_trajectory
-from vlctrl.scenario.specs import ArmParams, Scenario
+from vlctrl.references.trajectories import (
+    Trajectory,
+    check_reachable,
+    make_trajectory,
+    speed_parameters,
+)
+from vlctrl.scenario.specs import ArmParams, Conditions, Scenario
 
 __all__ = [
     "DEFAULT_PAD_STIFFNESS",
     "FORMULATIONS",
+    "PAYLOAD_ROTATIONAL_INERTIA",
     "ArmModuli",
     "PIReader",
     "ReferenceResult",
     "VirtualArmModuli",
     "arm_graph",
     "arm_system",
+    "check_modelled_conditions",
     "check_modelled_controller",
     "controller_graph",
     "controller_system",
     "controller_torques",
+    "held_spans",
     "pi_graph",
     "pi_system",
+    "push_schedule",
     "simulate_reference",
     "tip_from_angles",
+    "torque_limits",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -134,6 +168,10 @@ FORMULATIONS = ("exact", "pads")
 DEFAULT_PAD_STIFFNESS = 1e5  # [N/m]
 DEFAULT_RTOL = 1e-12
 DEFAULT_ATOL = 1e-14
+# The payload's rotational inertia about the tip [kg m^2]: MuJoCo's plant gives its point mass
+# this much (vlctrl.arm.model.PAYLOAD_INERTIA, which a test holds this to); not imported, so
+# that the reference loads no MuJoCo code.
+PAYLOAD_ROTATIONAL_INERTIA = 1e-10
 
 
 def _theta_names(links: int) -> tuple[str, ...]:
@@ -241,8 +279,10 @@ def arm_graph(
     *,
     pad_stiffness: float = DEFAULT_PAD_STIFFNESS,
     pad_damping: float | None = None,
+    payload_kg: float = 0.0,
+    payload_inertia: float = PAYLOAD_ROTATIONAL_INERTIA,
 ) -> BondGraph:
-    """The bond graph of the planar N-link arm (Fig. 2 generalised).
+    """The bond graph of the planar N-link arm (Fig. 2 generalised), with a payload and a push.
 
     Args:
         arm: Physical parameters (the same object the MJCF is rendered from).
@@ -252,13 +292,29 @@ def arm_graph(
         pad_damping: Translational pad damping [N*s/m]; None for critical
             damping of each link mass, 2 sqrt(K m). Rotational pads get it
             scaled by J/m likewise.
+        payload_kg: A point mass rigidly fixed at the tip [kg] (0: none). It
+            is an I of that mass on each of the tip's velocity 1-junctions
+            ``v_tip_x``/``v_tip_y``, as Fig. 2 puts each link's mass on its CG
+            velocity junctions (with its weight, an Se of -m g on ``v_tip_y``,
+            in the vertical plane); with pads it hangs from them through a pad
+            of its own, as the CG masses do. Its rotational inertia turns at
+            link N's rate, so it is added to ``J{N}``.
+        payload_inertia: The payload's rotational inertia about the tip
+            [kg m^2] (only with a payload).
+
+    The push is the effort source ``load_x``/``load_y`` on the tip's velocity
+    junctions, inputs ``push_x``/``push_y`` [N] (zero: the free tip); the
+    graph's inputs are ``tau1`` .. ``tauN`` [N m], then those two.
 
     Element names: joints ``tau{i}``, ``joint{i}``, ``armature{i}``,
     ``damping{i}`` and integrator ``theta{i}``; link k's ``cg{k}_x``/``cg{k}_y``
     (summing 0-junctions), ``v_cg{k}_x``/``v_cg{k}_y`` (velocity 1-junctions),
     ``m{k}_x``/``m{k}_y`` (mass), ``gravity{k}``, ``rot{k}``, ``w{k}``, ``J{k}``,
     MTFs ``mu_cg{k}_x_{i}``; the tip's ``tip_x``, ``v_tip_x``, ``load_x`` and
-    integrators ``x_tip``, ``y_tip``; pads ``pad_*``. Indices are 1-based.
+    integrators ``x_tip``, ``y_tip``; the payload's ``payload_x``/``payload_y``
+    and ``gravity_payload`` (with pads, on ``v_payload_x``/``v_payload_y``
+    behind the 0-junctions ``payload_mount_x``/``payload_mount_y``); pads
+    ``pad_*``. Indices are 1-based.
     """
     if formulation not in FORMULATIONS:
         raise ConfigError(
@@ -271,6 +327,9 @@ def arm_graph(
         if pad_damping is not None and not (math.isfinite(pad_damping) and pad_damping >= 0):
             raise ConfigError(f"pad damping must be non-negative, got {pad_damping!r}")
         pads = _PadSettings(pad_stiffness, pad_damping)
+    for name, value in (("payload_kg", payload_kg), ("payload_inertia", payload_inertia)):
+        if not (math.isfinite(value) and value >= 0):
+            raise ConfigError(f"{name} must be finite and non-negative, got {value!r}")
     n = arm.links
     table = ArmModuli(arm.lengths)
     g = BondGraph(f"planar{n}-{formulation}")
@@ -283,7 +342,9 @@ def arm_graph(
         g.connect(f"joint{i}", f"armature{i}")
         g.connect(f"joint{i}", f"damping{i}")
         g.integrate_flow(f"theta{i}", f"joint{i}")
-    rod = arm.rod_inertias
+    rod = list(arm.rod_inertias)
+    if payload_kg > 0:
+        rod[-1] += payload_inertia  # a body rigidly on link N turns at link N's rate
     for k in range(1, n + 1):
         mass = arm.masses[k - 1]
         for axis in ("x", "y"):
@@ -308,12 +369,36 @@ def arm_graph(
             mtf = g.mtf(f"mu_{point}_{i}", Modulus(table, table.index(n, i - 1, axis)))
             g.connect(f"joint{i}", mtf)
             g.connect(mtf, point)
-        g.one(f"v_{point}")
-        g.se(f"load_{axis}", 0.0)  # the free tip: no external force
-        g.connect(point, f"v_{point}")
-        g.connect(f"load_{axis}", f"v_{point}")
-        g.integrate_flow(f"{axis}_tip", f"v_{point}")
+        velocity = g.one(f"v_{point}")  # the tip's velocity, J(q) q' (Xtip_act' in Fig. 2)
+        g.connect(point, velocity)
+        g.se(f"load_{axis}", input=f"push_{axis}")  # the push; zero: the free tip
+        g.connect(f"load_{axis}", velocity)
+        g.integrate_flow(f"{axis}_tip", velocity)
+        if payload_kg > 0:
+            _payload(g, arm, axis, velocity, payload_kg, pads)
     return g
+
+
+def _payload(
+    g: BondGraph,
+    arm: ArmParams,
+    axis: str,
+    velocity: str,
+    mass: float,
+    pads: _PadSettings | None,
+) -> None:
+    """The payload's mass [kg] on the tip's velocity junction (exact), or behind a pad (pads)."""
+    if pads is None:
+        g.connect(velocity, g.inertia(f"payload_{axis}", mass))
+        carrier = velocity
+    else:
+        mount = g.zero(f"payload_mount_{axis}")
+        g.connect(velocity, mount)
+        carrier = f"v_payload_{axis}"
+        _inertia_point(g, mount, carrier, f"payload_{axis}", mass, pads, mass)
+    if axis == "y" and arm.plane == "vertical":
+        g.se("gravity_payload", -mass * arm.gravity)
+        g.connect("gravity_payload", carrier)
 
 
 def _inertia_point(
@@ -352,9 +437,18 @@ def arm_system(
     *,
     pad_stiffness: float = DEFAULT_PAD_STIFFNESS,
     pad_damping: float | None = None,
+    payload_kg: float = 0.0,
+    payload_inertia: float = PAYLOAD_ROTATIONAL_INERTIA,
 ) -> System:
-    """The compiled arm: SCAP, equations (with the I-field for ``exact``), generated code."""
-    graph = arm_graph(arm, formulation, pad_stiffness=pad_stiffness, pad_damping=pad_damping)
+    """The compiled arm (`arm_graph`): SCAP, equations (the I-field for ``exact``), code."""
+    graph = arm_graph(
+        arm,
+        formulation,
+        pad_stiffness=pad_stiffness,
+        pad_damping=pad_damping,
+        payload_kg=payload_kg,
+        payload_inertia=payload_inertia,
+    )
     return compile_graph(graph, ifield=formulation == "exact")
 
 
@@ -618,6 +712,8 @@ class ReferenceResult:
         integral: The PI's integral of the tip-velocity error at t[k] [m],
             ``(K, 2)`` (None: free motion): the digital PI's running sum, or
             the continuous PI graph's C displacements.
+        tip_force: The push held over [t[k], t[k] + dt] [N], ``(K, 2)``
+            (zeros: none; `push_schedule`).
     """
 
     t: FloatArray
@@ -634,6 +730,7 @@ class ReferenceResult:
     pad_damping: float | None = None
     pi: str | None = None
     integral: FloatArray | None = None
+    tip_force: FloatArray | None = None
 
 
 class _ContinuousLoop:
@@ -644,23 +741,30 @@ class _ContinuousLoop:
     plant's flows give the joint rates and the tip flows v_tip (the graph's
     own, ``v_tip_x``/``v_tip_y``); the PI graph gives F from v_ref(t) - v_tip
     and its integrals, and the integrals' rates; the controller graph turns
-    F into joint torques at the plant's angles and rates; the plant graph
-    gives its state derivative under those torques. The three graphs are
-    coupled by signals (measured rates and tip flows in, torques out), as
-    Fig. 8 draws its PI block between the tip measurement and the virtual
-    tip's effort sources.
+    F into joint torques at the plant's angles and rates, saturated at the
+    torque limits; the plant graph gives its state derivative under those
+    torques and the push. The three graphs are coupled by signals (measured
+    rates and tip flows in, torques out), as Fig. 8 draws its PI block
+    between the tip measurement and the virtual tip's effort sources.
     """
 
     def __init__(
-        self, plant: System, pi: PIReader, torques: _TorqueReader, reference: Trajectory
+        self,
+        plant: System,
+        pi: PIReader,
+        torques: _TorqueReader,
+        reference: Trajectory,
+        limits: FloatArray,
     ) -> None:
         self.plant, self.pi, self.torques, self.reference = plant, pi, torques, reference
+        self.limits = limits
         graph, names, n = plant.graph, plant.state_names, torques.n
         self.size = len(names)
         self.theta = [names.index(f"theta{i + 1}") for i in range(n)]
         self.joint_bonds = [graph.bonds_of(f"armature{i + 1}")[0].index for i in range(n)]
         self.tip_bonds = [graph.bonds_of(f"load_{axis}")[0].index for axis in ("x", "y")]
         self.torque_inputs = [plant.input_names.index(f"tau{i + 1}") for i in range(n)]
+        self.push_inputs = [plant.input_names.index(f"push_{axis}") for axis in ("x", "y")]
         self._u = np.zeros(len(plant.input_names))
 
     def law(self, t: float, y: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
@@ -669,7 +773,7 @@ class _ContinuousLoop:
         flows = self.plant.flows(x)
         rates = flows[self.joint_bonds]
         force, integral_rates = self.pi(integral, self.reference.velocity(t), flows[self.tip_bonds])
-        tau = self.torques(x[self.theta], rates, force)
+        tau = np.clip(self.torques(x[self.theta], rates, force), -self.limits, self.limits)
         return rates, tau, force, integral_rates
 
     def rhs(self, t: float, y: FloatArray) -> FloatArray:
@@ -679,27 +783,33 @@ class _ContinuousLoop:
         return np.concatenate([self.plant.derivative(y[: self.size], self._u), integral_rates])
 
     def run(
-        self, x0: FloatArray, t_grid: FloatArray, settings: SolverSettings
+        self, x0: FloatArray, t_grid: FloatArray, settings: SolverSettings, tip_force: FloatArray
     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, int]:
-        """Integrate from plant state ``x0`` with zero integrals over ``t_grid``, in one solve.
+        """Integrate from plant state ``x0`` with zero integrals over ``t_grid``.
+
+        One solve, or one per span of a constant push (``tip_force`` ``(K, 2)``
+        [N], held over each control step): the solver restarts where the push
+        switches, so that it never steps across the jump.
 
         Returns the plant states ``(K, n_x)``, joint rates and torques ``(K, N)``
         and integrals ``(K, 2)`` [m] at the grid times, and the evaluations used.
         """
         y0 = np.concatenate([x0, np.zeros(self.pi.n_states)])
         steps, links = t_grid.shape[0], len(self.theta)
-        if steps > 1:
+        ys = np.empty((steps, y0.shape[0]))
+        ys[0] = y0
+        nfev = 0
+        for a, b in held_spans(tip_force):
+            self._u[self.push_inputs] = tip_force[a]
             run = integrate_rhs(
                 self.rhs,
-                y0,
-                (0.0, float(t_grid[-1])),
+                ys[a],
+                (float(t_grid[a]), float(t_grid[b])),
                 settings,
-                t_eval=t_grid,
+                t_eval=t_grid[a : b + 1],
                 label=f"{self.plant.graph.name} + Fig. 8 (continuous PI)",
             )
-            ys, nfev = run.x, run.nfev
-        else:
-            ys, nfev = y0[None, :], 0
+            ys[a : b + 1], nfev = run.x, nfev + run.nfev
         rates, tau = np.empty((steps, links)), np.empty((steps, links))
         for k in range(steps):
             rates[k], tau[k], _, _ = self.law(float(t_grid[k]), ys[k])
@@ -709,6 +819,40 @@ class _ContinuousLoop:
         return ys[:, : self.size], rates, tau, integral, nfev
 
 
+def held_spans(held: ArrayLike) -> list[tuple[int, int]]:
+    """The grid spans over which a held input is constant, ``[(a, b), ...]`` with a < b.
+
+    ``held[k]`` acts over [t_k, t_{k+1}); span (a, b) is [t_a, t_b], over
+    which ``held[a]`` acts, ending where the input next changes (or at the
+    last grid point). One span for a constant input; none for one point.
+    """
+    rows = np.asarray(held, dtype=float)
+    steps = rows.shape[0]
+    cuts = [0, *(k for k in range(1, steps - 1) if np.any(rows[k] != rows[k - 1])), steps - 1]
+    return [(a, b) for a, b in itertools.pairwise(cuts) if b > a]
+
+
+def push_schedule(conditions: Conditions, t: ArrayLike) -> FloatArray:
+    """The push [N] held over each control step [t_k, t_k + dt), ``(K, 2)``.
+
+    (Fx, Fy) on the steps with t0 <= t_k < t1 (``tip_force_window_s``), zero
+    on the others: the push switches at the control steps, as MuJoCo's loop
+    switches its xfrc_applied (`vlctrl.sim.loop.ArmSet`).
+    """
+    times = np.asarray(t, dtype=float)
+    out = np.zeros((times.shape[0], 2))
+    if conditions.pushes:
+        start, end = conditions.tip_force_window_s
+        out[(start <= times) & (times < end)] = conditions.tip_force_n
+    return out
+
+
+def torque_limits(conditions: Conditions, links: int) -> FloatArray:
+    """Per-joint actuator saturation [N m], ``(N,)``: the limit, or infinite where there is none."""
+    limits = conditions.torque_limit_nm
+    return np.full(links, np.inf) if not limits else np.broadcast_to(limits, (links,)).copy()
+
+
 def check_modelled_controller(scenario: Scenario) -> None:
     """ConfigError unless ``scenario``'s controller is the one the reference models (Fig. 8)."""
     if scenario.controller.name != "virtual-link":
@@ -716,6 +860,42 @@ def check_modelled_controller(scenario: Scenario) -> None:
             f"the bond-graph reference models the virtual-link controller (Fig. 8) only, not "
             f"{scenario.controller.name!r}; validate the arm with --controller none (free motion)"
         )
+
+
+def check_modelled_conditions(scenario: Scenario, *, controller: bool = True) -> None:
+    """ConfigError naming the first of ``scenario``'s conditions the reference does not model.
+
+    Modelled: the payload, the push, the torque limits, the delay (with the
+    digital PI; the scenario refuses it with the continuous one) and the
+    speed. Refused: joint friction (MuJoCo's frictionloss is a regularised
+    constraint, not ideal Coulomb friction: an ideal Coulomb element here
+    would measure that softening, not an error of either model; see
+    docs/validation.md) and, in the closed loop, sensor noise (the
+    comparison would need MuJoCo's own samples, replayed step by step).
+    In free motion there is no controller, so noise, delay and limits change
+    nothing on either side.
+    """
+    conditions = scenario.conditions
+    if conditions.friction_nm > 0:
+        raise ConfigError(
+            "the bond-graph reference does not model friction_nm: MuJoCo's frictionloss is a "
+            "soft (regularised) constraint, not ideal Coulomb friction, so the comparison "
+            "would measure MuJoCo's softening, not either model's error"
+        )
+    if controller and conditions.noisy:
+        raise ConfigError(
+            "the bond-graph reference does not model sensor noise (noise_q_rad, "
+            "noise_qd_rad_s): it would have to replay MuJoCo's own samples step by step"
+        )
+
+
+def _reference_trajectory(scenario: Scenario, start_tip: FloatArray) -> Trajectory:
+    """The scenario's tip reference from ``start_tip`` [m], at its speed (``speed_rad_s``)."""
+    params = dict(scenario.trajectory.params)
+    speed = scenario.conditions.speed_rad_s
+    if speed is not None:
+        params.update(speed_parameters(scenario.trajectory.name, speed))
+    return make_trajectory(scenario.trajectory.name, params, start_tip)
 
 
 def simulate_reference(
@@ -731,9 +911,21 @@ def simulate_reference(
 ) -> ReferenceResult:
     """Run ``scenario`` on the bond-graph reference.
 
+    The scenario's conditions (`vlctrl.scenario.specs.Conditions`) that the
+    reference models: ``payload_kg`` (the payload's I on the tip's velocity
+    junctions, `arm_graph`), ``tip_force_n`` over ``tip_force_window_s``
+    (the tip's effort sources, held over each control step with
+    t0 <= t_k < t1, `push_schedule`), ``torque_limit_nm`` (the torque Se
+    saturated: the held torque with the digital PI, the instantaneous one
+    with the continuous PI), ``delay_steps`` (the digital controller at t_k
+    sees the reference's own state at t_{k-K}, the initial state before
+    that) and ``speed_rad_s`` (the reference trajectory's rate). The others
+    are refused (`check_modelled_conditions`).
+
     Args:
-        scenario: Arm, trajectory, controller gains and split, dt and duration
-            (the integrator and substeps settings are MuJoCo's and unused).
+        scenario: Arm, trajectory, controller gains and split, dt and duration,
+            conditions (the integrator and substeps settings are MuJoCo's and
+            unused).
         formulation: ``"exact"`` (I-field) or ``"pads"`` (soft pads).
         controller: True: the virtual-link controller (Fig. 8) with the
             scenario's PI (``controller.pi``: ``"tustin"``, a zero-order hold
@@ -749,69 +941,83 @@ def simulate_reference(
         The states at the control steps t_k = k dt, k = 0 .. steps-1.
 
     Raises:
-        ConfigError: a controller other than the virtual-link one is asked
-            for, or a bad formulation, tolerance or pad setting.
+        ConfigError: a controller other than the virtual-link one, a condition
+            the reference does not model, or a bad formulation, tolerance or
+            pad setting.
         BondGraphError: the solver failed.
     """
     settings = SolverSettings(method=method, rtol=rtol, atol=atol)
-    arm = scenario.arm
+    arm, conditions = scenario.arm, scenario.conditions
     n = arm.links
     dt, steps = scenario.sim.dt, scenario.sim.steps
     if controller:
         check_modelled_controller(scenario)
-    plant = arm_system(arm, formulation, pad_stiffness=pad_stiffness, pad_damping=pad_damping)
+    check_modelled_conditions(scenario, controller=controller)
+    plant = arm_system(
+        arm,
+        formulation,
+        pad_stiffness=pad_stiffness,
+        pad_damping=pad_damping,
+        payload_kg=conditions.payload_kg,
+    )
     names = plant.state_names
     theta_idx = np.array([names.index(f"theta{i + 1}") for i in range(n)])
     tip_idx = np.array([names.index("x_tip"), names.index("y_tip")])
     joint_bonds = np.array([plant.graph.bonds_of(f"armature{i + 1}")[0].index for i in range(n)])
     tip_bonds = np.array([plant.graph.bonds_of(f"load_{axis}")[0].index for axis in ("x", "y")])
     torque_inputs = np.array([plant.input_names.index(f"tau{i + 1}") for i in range(n)])
+    push_inputs = np.array([plant.input_names.index(f"push_{axis}") for axis in ("x", "y")])
     initial = np.asarray(arm.initial_angles, dtype=float)
     start_tip = tip_from_angles(arm.lengths, initial)
     values = {f"theta{i + 1}": float(initial[i]) for i in range(n)}
     values.update({"x_tip": float(start_tip[0]), "y_tip": float(start_tip[1])})
     x = plant.state_from(values)
     t_grid = np.arange(steps, dtype=float) * dt
+    tip_force = push_schedule(conditions, t_grid)
+    limits = torque_limits(conditions, n)
     tau = np.zeros((steps, n))
+    u = np.zeros(len(plant.input_names))
     jacobian = JacobianCache(plant, settings.jacobian_every)
     start = time.perf_counter()
     nfev = 0
     integral: FloatArray | None
     if not controller:
-        if steps > 1:
-            run = integrate(
-                plant, x, (0.0, float(t_grid[-1])), np.zeros(n), settings, t_eval=t_grid
-            )
-            states, nfev = run.x, run.nfev
-        else:
-            states = x[None, :]
+        states = np.empty((steps, len(names)))
+        states[0] = x
+        for a, b in held_spans(tip_force):
+            u[push_inputs] = tip_force[a]
+            span = (float(t_grid[a]), float(t_grid[b]))
+            run = integrate(plant, states[a], span, u, settings, t_eval=t_grid[a : b + 1])
+            states[a : b + 1], nfev = run.x, nfev + run.nfev
     else:
         spec = scenario.controller
-        reference = make_trajectory(scenario.trajectory.name, scenario.trajectory.params, start_tip)
+        reference = _reference_trajectory(scenario, start_tip)
         check_reachable(reference, arm.lengths, scenario.sim.duration, dt)
         torques = _TorqueReader(controller_system(arm.lengths, spec.resolved_split(n)))
         if spec.pi == "continuous":
-            loop = _ContinuousLoop(
-                plant, PIReader(pi_system(spec.gains.kp, spec.gains.ki)), torques, reference
-            )
-            states, rates, tau, integral, nfev = loop.run(x, t_grid, settings)
+            pi_reader = PIReader(pi_system(spec.gains.kp, spec.gains.ki))
+            loop = _ContinuousLoop(plant, pi_reader, torques, reference, limits)
+            states, rates, tau, integral, nfev = loop.run(x, t_grid, settings, tip_force)
         else:
             v_ref = np.asarray(reference.velocity(t_grid), dtype=float).reshape(steps, 2)
             pi = DiscretePI.from_gains(spec.gains.kp, spec.gains.ki, dt)
+            delay = conditions.delay_steps
             states = np.empty((steps, len(names)))
             rates = np.empty((steps, n))
+            tip_velocity = np.empty((steps, 2))
             integral = np.zeros((steps, 2))
-            u = np.zeros(len(plant.input_names))
             for k in range(steps):
                 states[k] = x
                 flows = plant.flows(x)
-                rates[k] = flows[joint_bonds]
-                tip_velocity_error = v_ref[k] - flows[tip_bonds]
+                rates[k], tip_velocity[k] = flows[joint_bonds], flows[tip_bonds]
+                seen = max(k - delay, 0)  # what the controller sees: the state K steps back
+                tip_velocity_error = v_ref[k] - tip_velocity[seen]
                 force = pi.output(tip_velocity_error, integral[k])
                 if k + 1 < steps:
                     integral[k + 1] = integral[k] + dt * tip_velocity_error
-                tau[k] = torques(x[theta_idx], rates[k], force)
-                u[torque_inputs] = tau[k]
+                commanded = torques(states[seen, theta_idx], rates[seen], force)
+                tau[k] = np.clip(commanded, -limits, limits)  # the actuators' saturation
+                u[torque_inputs], u[push_inputs] = tau[k], tip_force[k]
                 t_k = float(t_grid[k])
                 step = integrate(plant, x, (t_k, t_k + dt), u, settings, jacobian=jacobian)
                 x, nfev = step.x[-1], nfev + step.nfev
@@ -834,4 +1040,5 @@ def simulate_reference(
         pad_damping=pad_damping if formulation == "pads" else None,
         pi=scenario.controller.pi if controller else None,
         integral=integral,
+        tip_force=tip_force,
     )

@@ -9,14 +9,17 @@ its own integrated tip velocity) and the joint angles. The scenario's
 ``controller.pi`` picks the controller on both sides: ``"tustin"``, the
 digital PI held over each step, or ``"continuous"``, the paper's PI as a
 state of the closed loop (MuJoCo's control callback at each RK4 stage; the
-reference's PI bond graph inside one solve). `write_validation` writes
-``validation.json`` (with ``"pi"``) and ``validation.png``.
+reference's PI bond graph inside one solve). The scenario's conditions act on
+both sides: the payload, the push, torque limits, delay and speed are modelled
+by the reference (`vlctrl.bondgraph_ref.simulate_reference`), which refuses
+friction and sensor noise. `write_validation` writes ``validation.json`` (with
+``"pi"`` and ``"conditions"``) and ``validation.png``.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -178,6 +181,7 @@ def validation_record(v: Validation) -> dict[str, Any]:
         "gains": {"kp": gains.kp, "ki": gains.ki, "name": gains.name} if v.controller else None,
         "split": s.controller.resolved_split(s.arm.links) if v.controller else None,
         "pi": s.controller.pi if v.controller else None,
+        "conditions": asdict(s.conditions),
         "duration_s": s.sim.duration,
         "dt_s": s.sim.dt,
         "steps_compared": steps,

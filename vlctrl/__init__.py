@@ -1,5 +1,11 @@
 """vlctrl: the virtual-link controller of Sutar et al. (2013), on MuJoCo, measured.
 
+The Python API (docs/api.md): `load_scenario`, `run` (a `RunResult` with the
+metrics.json record and the run's arrays), `make_controller`, the `Controller`
+base class and `register_controller`. ``vlctrl.RunResult`` is the API's
+result (`vlctrl.api.RunResult`); the closed loop's own is
+`vlctrl.sim.runner.RunResult`, the ``run`` of the API's.
+
 The public names below are imported on first use, so ``import vlctrl`` loads
 neither MuJoCo nor numba (nor scipy, python-control or matplotlib).
 """
@@ -18,13 +24,19 @@ _EXPORTS = {
     "ControllerContext": "vlctrl.control.base",
     "ControllerSpec": "vlctrl.scenario.specs",
     "Gains": "vlctrl.scenario.specs",
-    "RunResult": "vlctrl.sim.runner",
+    "GainSpace": "vlctrl.scenario.gains",
+    "RunRecording": "vlctrl.api",
+    "RunResult": "vlctrl.api",
     "Scenario": "vlctrl.scenario.specs",
     "SimParams": "vlctrl.scenario.specs",
     "TrajectorySpec": "vlctrl.scenario.specs",
     "VirtualArm": "vlctrl.controller",
     "VlctrlError": "vlctrl.errors",
+    "load_scenario": "vlctrl.api",
+    "make_controller": "vlctrl.api",
     "reduce_chain": "vlctrl.controller",
+    "register_controller": "vlctrl.control.registry",
+    "run": "vlctrl.api",
     "run_scenario": "vlctrl.sim.runner",
 }
 
@@ -33,7 +45,9 @@ __all__ = [
     "Controller",
     "ControllerContext",
     "ControllerSpec",
+    "GainSpace",
     "Gains",
+    "RunRecording",
     "RunResult",
     "Scenario",
     "SimParams",
@@ -41,14 +55,27 @@ __all__ = [
     "VirtualArm",
     "VlctrlError",
     "__version__",
+    "load_scenario",
+    "make_controller",
     "reduce_chain",
+    "register_controller",
+    "run",
     "run_scenario",
 ]
 
 if TYPE_CHECKING:
+    from vlctrl.api import (
+        RunRecording,
+        RunResult,
+        load_scenario,
+        make_controller,
+        run,
+    )
     from vlctrl.control.base import Controller, ControllerContext
+    from vlctrl.control.registry import register_controller
     from vlctrl.controller import VirtualArm, reduce_chain
     from vlctrl.errors import VlctrlError
+    from vlctrl.scenario.gains import GainSpace
     from vlctrl.scenario.specs import (
         ArmParams,
         ControllerSpec,
@@ -57,7 +84,7 @@ if TYPE_CHECKING:
         SimParams,
         TrajectorySpec,
     )
-    from vlctrl.sim.runner import RunResult, run_scenario
+    from vlctrl.sim.runner import run_scenario
 
 
 def __getattr__(name: str) -> Any:

@@ -29,8 +29,12 @@ class ArgumentParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
-def build_parser() -> ArgumentParser:
-    """The full parser, each subcommand registered by its module."""
+def build_parser(command: str | None = None) -> ArgumentParser:
+    """The parser, each subcommand registered by its module (only ``command``'s, if given).
+
+    A command's module may import what its run needs (MuJoCo, numba): naming
+    the command imports that module alone, so ``vlctrl list`` stays light.
+    """
     parser = ArgumentParser(
         prog="vlctrl",
         description="Reproduce and benchmark the virtual-link controller of Sutar et al. (2013) "
@@ -42,15 +46,16 @@ def build_parser() -> ArgumentParser:
     subparsers = parser.add_subparsers(
         dest="command", metavar="COMMAND", parser_class=ArgumentParser
     )
-    for name in COMMANDS:
+    for name in (command,) if command in COMMANDS else COMMANDS:
         importlib.import_module(f"vlctrl.cli.{_MODULES.get(name, name)}").register(subparsers)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``vlctrl`` console script."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    words = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(next((w for w in words if not w.startswith("-")), None))
+    args = parser.parse_args(words)
     if getattr(args, "handler", None) is None:
         parser.print_help()
         return 2

@@ -42,6 +42,14 @@ def register(subparsers: Any) -> None:
         "gain_sets, plane, duration, window, dt, n_link_trajectories, n_link_gain_sets, "
         "[gains.NAME] kp/ki); it overrides the full (or --quick) matrix",
     )
+    parser.add_argument(
+        "--controller",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="add a controller to the matrix's (repeatable): a registered name, or MODULE:NAME "
+        "for a Controller subclass or factory outside vlctrl",
+    )
     parser.add_argument("--duration", type=float, metavar="S", help="run length in s")
     parser.add_argument(
         "--window", type=float, nargs="+", metavar="S", help="metric window START [END] in s"
@@ -88,6 +96,8 @@ def _command(args: argparse.Namespace) -> str:
         words.append("--quick")
     if args.config is not None:
         words += ["--config", str(args.config)]
+    for controller in args.controller:
+        words += ["--controller", controller]
     if args.duration is not None:
         words += ["--duration", f"{args.duration:g}"]
     if args.window is not None:
@@ -104,6 +114,9 @@ def handle(args: argparse.Namespace) -> int:
     base = quick_matrix() if args.quick else full_matrix()
     matrix = load_matrix(args.config, base) if args.config is not None else base
     overrides: dict[str, Any] = {}
+    if args.controller:
+        added = [c for c in args.controller if c not in matrix.controllers]
+        overrides["controllers"] = [*matrix.controllers, *dict.fromkeys(added)]
     if args.duration is not None:
         overrides["duration"] = args.duration
     if args.window is not None:

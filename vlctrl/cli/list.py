@@ -1,11 +1,11 @@
-"""``vlctrl list``: the registered controllers, trajectories and gain sets."""
+"""``vlctrl list``: the registered controllers (installed plug-ins too), trajectories, gain sets."""
 
 from __future__ import annotations
 
 import argparse
 from typing import Any
 
-from vlctrl.control.registry import CONTROLLERS, controller_names
+from vlctrl.control.registry import CONTROLLERS, controller_names, plugin_names
 from vlctrl.references.trajectories import TRAJECTORIES
 from vlctrl.scenario.gains import TUNED_GAINS, describe_gains
 
@@ -21,8 +21,15 @@ def register(subparsers: Any) -> None:
 def handle(args: argparse.Namespace) -> int:
     """Print the registries."""
     print("controllers:")
+    plugins = plugin_names()
     for name in controller_names():
-        print(f"  {name:24s} {CONTROLLERS.summary(name)}")
+        if name not in plugins:
+            print(f"  {name:24s} {CONTROLLERS.summary(name)}")
+    if plugins:
+        print("controllers from installed packages (entry points vlctrl.controllers):")
+        for name in plugins:
+            print(f"  {name:24s} {CONTROLLERS.summary(name)}")
+    print("  (any Controller subclass or factory outside vlctrl: --controller MODULE:NAME)")
     print("trajectories:")
     for name in TRAJECTORIES.names():
         print(f"  {name:24s} {TRAJECTORIES.summary(name)}")

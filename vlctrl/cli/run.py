@@ -27,7 +27,7 @@ from vlctrl.scenario.specs import Scenario
 from vlctrl.sim.loop import Recorder, Recording, Sample
 from vlctrl.sim.runner import Prepared, RunResult, prepare, run_prepared, score
 
-__all__ = ["register"]
+__all__ = ["WrittenRun", "register", "write_run_dir"]
 
 EXIT_DIVERGED = 3
 RUN_FILES = ("metrics.json", "scenario.toml", "model.xml")
@@ -124,6 +124,67 @@ def summary(prepared: Prepared, metrics: Metrics) -> str:
     return "\n".join(lines)
 
 
+@dataclass(frozen=True)
+class WrittenRun:
+    """A run written to its directory (`write_run_dir`).
+
+    Attributes:
+        out: The run directory.
+        result: The run: what ran, its recording, its metrics.
+        record: The metrics.json record.
+        written: Names of the files written, in order.
+    """
+
+    out: Path
+    result: RunResult
+    record: dict[str, Any]
+    written: tuple[str, ...]
+
+
+def write_run_dir(
+    prepared: Prepared,
+    out: Path,
+    *,
+    force: bool = False,
+    log: bool = True,
+    log_rate: float = DEFAULT_LOG_RATE_HZ,
+    draw_figures: bool = True,
+    svg: bool = False,
+    compiled: bool = True,
+) -> WrittenRun:
+    """Run ``prepared`` into the run directory ``out``: what `vlctrl run` and `vlctrl.run` write.
+
+    metrics.json, scenario.toml and model.xml, and unless turned off the MCAP
+    log and the figures. A run that fails part way still finishes its log and
+    writes its metrics before the error propagates.
+    """
+    out = prepare_output_dir(out, force=force, products=PRODUCTS)
+    final = _FinalRecording()
+    recorders: list[Recorder] = [final]
+    mcap = None
+    if log:
+        mcap = McapRecorder(out / LOG_FILE, prepared, rate_hz=log_rate)
+        # The compiled loop returns to Python at the gcd of the strides: keep it the log's.
+        final.every = mcap.every
+        recorders.append(mcap)
+    try:
+        run_prepared(prepared, recorders=recorders, compiled=compiled)
+    finally:
+        # Whatever happened, what was recorded is scored and written (the loop has
+        # already finished the log); a log the loop never started is removed.
+        if mcap is not None and not mcap.finished:
+            mcap.discard()
+        if final.recording is not None:
+            metrics = score(prepared, final.recording)
+            record = write_run(out, prepared, metrics)
+    assert final.recording is not None  # the loop finishes its recorders, also when it raises
+    written = [*RUN_FILES, *([LOG_FILE] if mcap is not None else [])]
+    result = RunResult(prepared, final.recording, metrics)
+    if draw_figures:
+        written += [path.name for path in figures.write_run_figures(out, result, svg=svg)]
+    return WrittenRun(out, result, record, tuple(written))
+
+
 def handle(args: argparse.Namespace) -> int:
     """Run the scenario the arguments describe."""
     scenario = scenario_from_args(args)
@@ -131,31 +192,18 @@ def handle(args: argparse.Namespace) -> int:
     if not args.no_log:
         log_stride(args.log_rate, scenario.sim.dt)  # a bad --log-rate fails before any output
     prepared = prepare(scenario)
-    out = prepare_output_dir(out, force=args.force, products=PRODUCTS)
-    final = _FinalRecording()
-    recorders: list[Recorder] = [final]
-    log = None
-    if not args.no_log:
-        log = McapRecorder(out / LOG_FILE, prepared, rate_hz=args.log_rate)
-        # The compiled loop returns to Python at the gcd of the strides: keep it the log's.
-        final.every = log.every
-        recorders.append(log)
-    try:
-        run_prepared(prepared, recorders=recorders)
-    finally:
-        # Whatever happened, what was recorded is scored and written (the loop has
-        # already finished the log); a log the loop never started is removed.
-        if log is not None and not log.finished:
-            log.discard()
-        if final.recording is not None:
-            metrics = score(prepared, final.recording)
-            write_run(out, prepared, metrics)
-    written = [*RUN_FILES, *([LOG_FILE] if log is not None else [])]
-    if not args.no_figures and final.recording is not None:
-        result = RunResult(prepared, final.recording, metrics)
-        written += [path.name for path in figures.write_run_figures(out, result, svg=args.svg)]
+    run = write_run_dir(
+        prepared,
+        out,
+        force=args.force,
+        log=not args.no_log,
+        log_rate=args.log_rate,
+        draw_figures=not args.no_figures,
+        svg=args.svg,
+    )
+    metrics = run.result.metrics
     print(summary(prepared, metrics))
-    print(f"  wrote {out}/: {', '.join(written)}")
+    print(f"  wrote {run.out}/: {', '.join(run.written)}")
     if metrics.diverged:
         print(f"vlctrl run: the run diverged: {metrics.reason}", file=sys.stderr)
         return EXIT_DIVERGED

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import math
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -74,7 +75,8 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument(
         "--controller",
         metavar="NAME",
-        help="controller name (see `vlctrl list`; default virtual-link)",
+        help="controller name (see `vlctrl list`; default virtual-link), or MODULE:NAME for a "
+        "Controller subclass or factory outside vlctrl",
     )
     group.add_argument(
         "--reduction",
@@ -257,9 +259,18 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     return out
 
 
-def scenario_from_args(args: argparse.Namespace) -> Scenario:
-    """The validated scenario the file (if any) and the flags describe together."""
-    base: dict[str, Any] = load_scenario_file(args.scenario) if args.scenario else {}
+def scenario_from_args(
+    args: argparse.Namespace, base: Mapping[str, Any] | None = None, source: str | None = None
+) -> Scenario:
+    """The validated scenario the file (if any) and the flags describe together.
+
+    ``base``, if given, is the scenario mapping the flags override instead of
+    the file's (the Python API's `vlctrl.load_scenario`), ``source`` its name in errors.
+    """
+    if base is not None:
+        base = merge_mappings({}, base)
+    else:
+        base = load_scenario_file(args.scenario) if args.scenario else {}
     overrides = _overrides(args)
     # A named gain set in the file is replaced, not merged, by --kp/--ki.
     if "gains" in overrides.get("controller", {}) and isinstance(
@@ -281,5 +292,5 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
         if trajectory == "csv":
             trajectory = Path(str(merged["trajectory"]["params"].get("path", "csv"))).stem
         merged["name"] = f"{trajectory}-{merged.get('controller', {}).get('name', 'virtual-link')}"
-    source = str(args.scenario) if args.scenario else "command line"
+    source = source or (str(args.scenario) if args.scenario else "command line")
     return scenario_from_mapping(merged, source=source)

@@ -6,7 +6,7 @@ import argparse
 import sys
 from typing import Any
 
-from vlctrl.control.registry import controller_names
+from vlctrl.control.registry import check_controller
 from vlctrl.errors import ConfigError
 from vlctrl.scenario.gains import describe_gains
 from vlctrl.studies.tuning import TuningRule, format_table, tune
@@ -27,7 +27,8 @@ def register(subparsers: Any) -> None:
         "controller",
         nargs="?",
         default="virtual-link",
-        help="controller to tune (default virtual-link)",
+        help="controller to tune (default virtual-link), or MODULE:NAME of one outside vlctrl "
+        "that declares a gain_space",
     )
     parser.add_argument(
         "--torque-limit",
@@ -42,10 +43,7 @@ def register(subparsers: Any) -> None:
 
 def handle(args: argparse.Namespace) -> int:
     """Tune and report."""
-    if args.controller not in controller_names():
-        raise ConfigError(
-            f"unknown controller {args.controller!r} (valid: {', '.join(controller_names())})"
-        )
+    check_controller(args.controller)  # a name or MODULE:NAME
     if not args.torque_limit > 0:
         raise ConfigError(f"--torque-limit must be positive, got {args.torque_limit}")
     rule = TuningRule(torque_limit_nm=args.torque_limit)

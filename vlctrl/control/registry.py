@@ -5,16 +5,42 @@ A factory takes the run's `ControllerContext` and returns a fresh
 with where their factories live, and each module is imported only when its
 controller is made, so listing the controllers (``vlctrl list``, the
 scenario loader's name check) imports none of them.
+
+Beside the built-ins: controllers of installed packages (the entry-point
+group ``vlctrl.controllers``, found on first use and as lazy as the
+built-ins), controllers registered at run time (`register_controller`), and
+``MODULE:NAME`` paths to a class or factory anywhere importable
+(`vlctrl.control.plugins`).
 """
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 
 from vlctrl.control.base import Controller, ControllerContext
+from vlctrl.control.plugins import (
+    as_factory,
+    declare_gains,
+    entry_point_controllers,
+    is_controller_path,
+    load_controller_path,
+)
+from vlctrl.errors import ConfigError
 from vlctrl.registry import Registry
 
-__all__ = ["BUILT_IN", "CONTROLLERS", "ControllerFactory", "controller_names", "make_controller"]
+__all__ = [
+    "BUILT_IN",
+    "CONTROLLERS",
+    "ControllerFactory",
+    "check_controller",
+    "controller_factory",
+    "controller_names",
+    "make_controller",
+    "outside_controllers",
+    "plugin_names",
+    "register_controller",
+]
 
 ControllerFactory = Callable[[ControllerContext], Controller]
 
@@ -61,12 +87,109 @@ CONTROLLERS: Registry[ControllerFactory] = Registry("controller")
 for _name, _path, _summary in BUILT_IN:
     CONTROLLERS.add_lazy(_name, _path, _summary)
 
+_PLUGINS: list[str] = []  # names of the installed plug-ins, once looked for
+
+
+@functools.cache
+def _discover() -> None:
+    """Register the ``vlctrl.controllers`` entry points (once; a taken name is skipped)."""
+    for name, path, dist in entry_point_controllers():
+        if name in CONTROLLERS or is_controller_path(name):
+            continue
+        CONTROLLERS.add_lazy(name, path, f"plug-in from {dist} ({path})")
+        _PLUGINS.append(name)
+
 
 def controller_names() -> tuple[str, ...]:
-    """Every registered controller name."""
+    """Every registered controller name: built-ins, installed plug-ins, run-time registrations."""
+    _discover()
     return CONTROLLERS.names()
 
 
+def plugin_names() -> tuple[str, ...]:
+    """The names registered from the ``vlctrl.controllers`` entry points of installed packages."""
+    _discover()
+    return tuple(_PLUGINS)
+
+
+def register_controller(name: str, factory: ControllerFactory | str, summary: str) -> None:
+    """Register ``factory`` (a Controller subclass, a factory, or ``"module:NAME"``) as ``name``.
+
+    Its ``gain_space`` and ``tuned_gains``, if it declares them, become ``name``'s
+    (`vlctrl.control.plugins`). The registration lasts for this process (and
+    the worker processes it forks).
+
+    Raises:
+        ConfigError: the name is taken or contains ``:``, or ``factory`` is not one.
+    """
+    _discover()
+    if not isinstance(name, str) or not name.strip() or is_controller_path(name):
+        raise ConfigError(f"a controller name must be a non-empty string without ':', got {name!r}")
+    if name in CONTROLLERS:
+        raise ConfigError(f"controller {name!r} is already registered")
+    if not isinstance(summary, str):
+        raise ConfigError(f"controller {name}: summary must be a string, got {summary!r}")
+    if isinstance(factory, str):
+        CONTROLLERS.add_lazy(name, factory, summary)
+        return
+    declare_gains(name, factory)
+    CONTROLLERS.add(name, as_factory(factory, f"controller {name}"), summary)
+
+
+def controller_factory(name: str) -> ControllerFactory:
+    """The factory of a registered name or of a ``MODULE:NAME`` path; ConfigError if neither."""
+    _discover()
+    if name not in CONTROLLERS and is_controller_path(name):
+        return load_controller_path(name)
+    factory = CONTROLLERS.get(name)  # ConfigError listing the names for an unknown one
+    if name not in BUILT_IN_NAMES:
+        declare_gains(name, factory)
+    return factory
+
+
+def check_controller(name: object, where: str = "") -> str:
+    """``name`` if it names a controller (a ``MODULE:NAME`` path is imported to be sure).
+
+    Raises:
+        ConfigError: prefixed by ``where``: not a string, unknown, or not importable.
+    """
+    prefix = f"{where} " if where else ""
+    if not isinstance(name, str):
+        raise ConfigError(f"{prefix}controller name must be a string, got {name!r}")
+    names = controller_names()
+    if name in names:
+        return name
+    if is_controller_path(name):
+        try:
+            load_controller_path(name)
+        except ConfigError as exc:
+            raise ConfigError(f"{prefix}{exc}") from None
+        return name
+    raise ConfigError(
+        f"{prefix}unknown controller {name!r} (valid: {', '.join(names)}, or MODULE:NAME)"
+    )
+
+
+def outside_controllers(names: object, where: str = "") -> tuple[str, ...]:
+    """The ``MODULE:NAME`` entries of a list of controller names, each checked to import.
+
+    Anything that is not a list of strings is left for the caller to refuse.
+    """
+    if not isinstance(names, list | tuple):
+        return ()
+    paths = [n for n in names if isinstance(n, str) and is_controller_path(n)]
+    return tuple(check_controller(path, f"{where}:" if where else "") for path in paths)
+
+
 def make_controller(context: ControllerContext) -> Controller:
-    """A fresh controller for ``context``; ConfigError for an unknown name."""
-    return CONTROLLERS.get(context.spec.name)(context)
+    """A fresh controller for ``context``; ConfigError for an unknown name or a bad factory."""
+    controller = controller_factory(context.spec.name)(context)
+    if not isinstance(controller, Controller):
+        raise ConfigError(
+            f"controller {context.spec.name}: its factory returned "
+            f"{type(controller).__name__}, not a vlctrl.Controller"
+        )
+    return controller
+
+
+BUILT_IN_NAMES = frozenset(name for name, _, _ in BUILT_IN)

@@ -19,7 +19,7 @@ from dataclasses import asdict, fields
 from pathlib import Path
 from typing import Any, TypeVar
 
-from vlctrl.control.registry import controller_names
+from vlctrl.control.registry import check_controller
 from vlctrl.errors import ConfigError
 from vlctrl.references.trajectories import SPEED_PARAMETERS, trajectory_names
 from vlctrl.scenario import paper
@@ -216,10 +216,7 @@ def _gains_from(data: Any, controller: str, where: str) -> Gains:
 
 def _controller_from(data: Mapping[str, Any], where: str) -> ControllerSpec:
     _check_keys(data, {"name", "gains", "reduction", "split", "options", "pi"}, where)
-    name = data.get("name", "virtual-link")
-    names = controller_names()
-    if name not in names:
-        raise ConfigError(f"{where} unknown controller {name!r} (valid: {', '.join(names)})")
+    name = check_controller(data.get("name", "virtual-link"), where)  # or MODULE:NAME
     gains = _gains_from(data.get("gains", default_gain_set(name)), name, where)
     return _built(
         lambda: ControllerSpec(

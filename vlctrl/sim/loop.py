@@ -321,6 +321,18 @@ class ArmSet:
             self.ctrl[b, :links] = np.clip(tau, -self.limits[b], self.limits[b])
             self.ctrl[b, links : links + 2] = rate
 
+    def seen_state(self, step: int) -> tuple[FloatArray, FloatArray]:
+        """What the controllers see at control step ``step``, before its row: ``(B, N)`` each.
+
+        The joint angles and rates `run_rows` will give them at that step (late
+        by the delay, with the sensor noise); asking does not change the run.
+        """
+        if self.history.shape[1] == 1 and not any(self.noise):  # no delay, no noise
+            return self.qpos.copy(), self.qvel.copy()
+        noise = self._noise(step, 1)
+        views = [self._seen_state(b, step, noise, 0) for b in range(self.arms)]
+        return np.stack([v[0] for v in views]), np.stack([v[1] for v in views])
+
     def _seen_state(
         self, b: int, step: int, noise: tuple[FloatArray, FloatArray], row: int
     ) -> tuple[FloatArray, FloatArray]:

@@ -7,7 +7,7 @@ benchmark and the reproduction all go through it (or through `prepare` and
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -31,13 +31,17 @@ from vlctrl.sim.loop import run_closed_loop
 from vlctrl.sim.recording import Recorder, Recording
 
 __all__ = [
+    "Plant",
     "Prepared",
     "RunResult",
+    "controller_context",
     "prepare",
+    "prepare_plant",
     "reference_parameters",
     "run_prepared",
     "run_scenario",
     "score",
+    "score_recording",
 ]
 
 
@@ -73,9 +77,33 @@ class RunResult:
     metrics: Metrics
 
 
-def prepare(scenario: Scenario) -> Prepared:
-    """Build the model, the reference (checked against the reach) and the controller."""
-    pi_states = 2 if scenario.controller.pi == "continuous" else 0
+@dataclass(frozen=True)
+class Plant:
+    """What a scenario runs on, before any controller: the plant, the nominal arm, the reference.
+
+    Attributes:
+        mjcf: The plant's MJCF (with the scenario's payload, friction, torque limits).
+        model: The plant, compiled.
+        nominal_model: The arm a controller knows (the plant without the conditions).
+        reference: The tip reference (at the scenario's speed), checked against the reach.
+    """
+
+    mjcf: str
+    model: mujoco.MjModel
+    nominal_model: mujoco.MjModel
+    reference: Trajectory
+
+
+def prepare_plant(scenario: Scenario, *, pi_states: int | None = None) -> Plant:
+    """Build the plant and nominal models and the reference (checked against the reach).
+
+    Args:
+        scenario: What runs.
+        pi_states: Continuous controller states the model carries as
+            activations (default: 2 for ``pi = "continuous"``, else 0).
+    """
+    if pi_states is None:
+        pi_states = 2 if scenario.controller.pi == "continuous" else 0
     mjcf = render_mjcf(
         scenario.arm,
         scenario.sim,
@@ -89,20 +117,52 @@ def prepare(scenario: Scenario) -> Prepared:
     start = tip_position(scenario.arm.lengths, np.asarray(scenario.arm.initial_angles))
     reference = make_trajectory(scenario.trajectory.name, reference_parameters(scenario), start)
     check_reachable(reference, scenario.arm.lengths, scenario.sim.duration, scenario.sim.dt)
-    context = ControllerContext(
+    return Plant(mjcf, model, nominal, reference)
+
+
+def controller_context(scenario: Scenario, plant: Plant) -> ControllerContext:
+    """What the scenario's controller factory is given: its spec, the arm, the reference, dt."""
+    return ControllerContext(
         spec=scenario.controller,
         arm=scenario.arm,
-        reference=reference,
+        reference=plant.reference,
         dt=scenario.sim.dt,
-        model=nominal,
+        model=plant.nominal_model,
     )
-    controller = make_controller(context)
-    if controller.continuous_states != pi_states:
+
+
+def prepare(
+    scenario: Scenario,
+    *,
+    controller: Controller | Callable[[ControllerContext], Controller] | None = None,
+) -> Prepared:
+    """Build the model, the reference (checked against the reach) and the controller.
+
+    Args:
+        scenario: What runs.
+        controller: The controller to run instead of the scenario's: an
+            instance (used as it is, reset by the run), or a factory called with
+            the `ControllerContext`. None makes the scenario's from the registry.
+    """
+    pi_states = 2 if scenario.controller.pi == "continuous" else 0
+    plant = prepare_plant(scenario, pi_states=pi_states)
+    context = controller_context(scenario, plant)
+    if controller is None:
+        built = make_controller(context)
+    elif isinstance(controller, Controller):
+        built = controller
+    else:
+        built = controller(context)
+        if not isinstance(built, Controller):
+            raise ConfigError(
+                f"the controller factory returned {type(built).__name__}, not a vlctrl.Controller"
+            )
+    if built.continuous_states != pi_states:
         raise ConfigError(
             f"controller {scenario.controller.name} cannot run pi = "
-            f"{scenario.controller.pi!r} (it has {controller.continuous_states} continuous states)"
+            f"{scenario.controller.pi!r} (it has {built.continuous_states} continuous states)"
         )
-    return Prepared(scenario, mjcf, model, reference, controller, nominal)
+    return Prepared(scenario, plant.mjcf, plant.model, plant.reference, built, plant.nominal_model)
 
 
 def reference_parameters(scenario: Scenario) -> dict[str, Any]:
@@ -144,12 +204,16 @@ def run_prepared(
 
 def score(prepared: Prepared, recording: Recording) -> Metrics:
     """The metrics of a recording of ``prepared``: over its window, and its push if it has one."""
-    scenario = prepared.scenario
+    return score_recording(prepared.scenario, prepared.reference, recording)
+
+
+def score_recording(scenario: Scenario, reference: Trajectory, recording: Recording) -> Metrics:
+    """The metrics of a recording of ``scenario`` against its ``reference`` (as `score`)."""
     conditions = scenario.conditions
     return compute_metrics(
         recording,
         scenario.arm.lengths,
-        prepared.reference,
+        reference,
         scenario.sim.resolved_window(),
         push=conditions.tip_force_window_s if conditions.pushes else None,
     )

@@ -33,12 +33,12 @@ from typing import Any
 
 import tomli_w
 
-from vlctrl.control.registry import controller_names
+from vlctrl.control.registry import controller_names, outside_controllers
 from vlctrl.errors import ConfigError
 from vlctrl.results.outputs import atomic_write_json, atomic_write_text
 from vlctrl.results.records import versions
 from vlctrl.scenario import paper
-from vlctrl.scenario.gains import GAIN_SET_NAMES, TUNED_GAINS, describe_gains, gain_space
+from vlctrl.scenario.gains import GAIN_SET_NAMES, TUNED_GAINS, describe_gains, paper_gains_apply
 from vlctrl.scenario.loading import load_scenario_file, scenario_from_mapping
 from vlctrl.scenario.specs import PLANES, Gains, Scenario, is_finite_number
 from vlctrl.studies.sweep import SweepResult, run_many
@@ -240,7 +240,7 @@ def matrix_from_mapping(
     out = replace(base, custom_gains=custom)
     fields_: dict[str, Any] = {}
     lists = {
-        "controllers": controller_names(),
+        "controllers": (*controller_names(), *outside_controllers(data.get("controllers"), source)),
         "trajectories": BENCH_TRAJECTORIES,
         "arms": tuple(ARMS),
         "gain_sets": gain_names,
@@ -335,7 +335,7 @@ def _not_applicable(controller: str, gain_set: str) -> str:
 
         if not mink_available():
             return "not run: mink is not installed (pip install 'vlctrl[mink]')"
-    if gain_set == "paper" and not gain_space(controller).paper_applies:
+    if gain_set == "paper" and not paper_gains_apply(controller):
         return "n/a: Table III gives only the paper's tip-PI gains"
     if gain_set == "tuned" and controller not in TUNED_GAINS:
         return f"not run: no tuned gains (run `vlctrl tune {controller}`)"

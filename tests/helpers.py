@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Any
+import contextlib
+import os
+import subprocess
+import sys
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Any, cast
 
 from vlctrl.scenario.loading import merge_mappings, scenario_from_mapping
 from vlctrl.scenario.specs import Scenario
@@ -12,3 +18,51 @@ def short_scenario(**overrides: Any) -> Scenario:
     """A 0.5 s run scored over [0.2, 0.5] s, with any section overridden."""
     base: dict[str, Any] = {"sim": {"duration": 0.5, "window": [0.2]}}
     return scenario_from_mapping(merge_mappings(base, overrides))
+
+
+REPO = Path(__file__).resolve().parents[1]
+EXAMPLES = REPO / "examples"
+
+
+@contextlib.contextmanager
+def restored_registries() -> Iterator[None]:
+    """Undo, on exit, every controller, gain space and tuned set registered inside."""
+    from vlctrl.control import plugins
+    from vlctrl.control.registry import CONTROLLERS
+    from vlctrl.scenario.gains import GAIN_SPACES, TUNED_GAINS
+
+    saved: list[tuple[dict[str, Any], dict[str, Any]]] = [
+        (table, dict(table))
+        for table in (
+            cast(dict[str, Any], CONTROLLERS._factories),
+            CONTROLLERS._summaries,
+            GAIN_SPACES,
+            TUNED_GAINS,
+            plugins._LOADED,
+        )
+    ]
+    try:
+        yield
+    finally:
+        for table, contents in saved:
+            table.clear()
+            table.update(contents)
+
+
+def vlctrl_subprocess(
+    *argv: str, pythonpath: Sequence[Path] = (), cwd: Path | None = None
+) -> subprocess.CompletedProcess[str]:
+    """``python -m vlctrl ARGV`` in a fresh process with ``pythonpath`` prepended."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(
+        [*map(str, pythonpath), *filter(None, [env.get("PYTHONPATH")])]
+    )
+    return subprocess.run(
+        [sys.executable, "-m", "vlctrl", *argv],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=cwd,
+        timeout=600,
+        check=False,
+    )

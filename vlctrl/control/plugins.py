@@ -27,6 +27,7 @@ under the controller's name when it is first resolved (`declare_gains`).
 from __future__ import annotations
 
 import inspect
+import typing
 from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
@@ -74,6 +75,7 @@ def entry_point_controllers() -> list[tuple[str, str, str]]:
 
 def as_factory(target: object, where: str) -> ControllerFactory:
     """``target`` (a Controller subclass or a factory) as a factory; ConfigError if neither."""
+    target = typing.get_origin(target) or target  # NDArray[...], list[int]: their class
     if inspect.isclass(target):
         if not issubclass(target, Controller):
             raise ConfigError(

@@ -157,11 +157,11 @@ def check_controller(name: object, where: str = "") -> str:
     if not isinstance(name, str):
         raise ConfigError(f"{prefix}controller name must be a string, got {name!r}")
     names = controller_names()
-    if name in names:
+    if name in BUILT_IN_NAMES:
         return name
-    if is_controller_path(name):
+    if name in names or is_controller_path(name):  # imported, so that its gains are declared
         try:
-            load_controller_path(name)
+            controller_factory(name)
         except ConfigError as exc:
             raise ConfigError(f"{prefix}{exc}") from None
         return name

@@ -33,7 +33,7 @@ from typing import Any
 
 import tomli_w
 
-from vlctrl.control.registry import controller_names, outside_controllers
+from vlctrl.control.registry import check_controller, controller_names, outside_controllers
 from vlctrl.errors import ConfigError
 from vlctrl.results.outputs import atomic_write_json, atomic_write_text
 from vlctrl.results.records import versions
@@ -347,6 +347,8 @@ def plan(matrix: BenchMatrix) -> BenchPlan:
     for key in ("controllers", "trajectories", "arms", "gain_sets"):
         if not getattr(matrix, key):
             raise ConfigError(f"the bench matrix is empty: no {key.replace('_', ' ')}")
+    for controller in matrix.controllers:
+        check_controller(controller, "bench:")  # a plug-in's gain space, before its cells
     cells: list[Cell] = []
     for controller in matrix.controllers:
         for trajectory in matrix.trajectories:

@@ -34,6 +34,7 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 
+from vlctrl.control.registry import check_controller
 from vlctrl.results.metrics import Metrics
 from vlctrl.scenario.gains import GainSpace, gain_space
 from vlctrl.scenario.loading import scenario_from_mapping
@@ -144,7 +145,8 @@ def tune(
     """Sweep ``controller``'s gain grid under ``rule`` and pick its tuned gains.
 
     Args:
-        controller: Registered controller name.
+        controller: Registered controller name, or ``MODULE:NAME`` of one that
+            declares a ``gain_space`` (`vlctrl.control.plugins`).
         rule: The constraints (default `TuningRule()`).
         progress: Called with (done, total) as grid runs finish.
         base: Tuning scenario to use instead of ``rule.scenario(controller)``.
@@ -153,6 +155,7 @@ def tune(
         workers: `vlctrl.studies.sweep.run_many` workers.
     """
     rule = rule or TuningRule()
+    check_controller(controller)  # a MODULE:NAME is imported and its gain space declared
     space = space or gain_space(controller)
     scenario = base or rule.scenario(controller)
     grid = [Gains(kp=a, ki=b, name="tuned") for a, b in space.grid()]

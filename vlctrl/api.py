@@ -38,7 +38,7 @@ from vlctrl.control.registry import check_controller, register_controller
 from vlctrl.errors import ConfigError
 from vlctrl.results.mcap import DEFAULT_LOG_RATE_HZ, log_stride
 from vlctrl.results.records import run_record
-from vlctrl.scenario.gains import named_gains, paper_gains_apply
+from vlctrl.scenario.gains import GAIN_SPACES, named_gains, paper_gains_apply
 from vlctrl.scenario.loading import default_gain_set, scenario_to_mapping
 from vlctrl.scenario.specs import Scenario
 from vlctrl.sim import runner
@@ -189,9 +189,11 @@ def _controller_choice(
 ) -> tuple[Scenario, Controller | ControllerFactory | None]:
     """The scenario as it will be recorded, and what `vlctrl.sim.runner.prepare` is to build.
 
-    The controller is recorded by name (an object by ``"module:QualName"``),
-    and a named gain set is resolved for it: ``tuned`` is its tuned set,
-    ``paper`` Table III where that applies and its default set where not.
+    The controller is recorded by name (an object by ``"module:QualName"``).
+    For one that declares its gains (a gain space), a named gain set is
+    resolved anew: ``tuned`` is its tuned set, ``paper`` Table III where that
+    applies and its default set where not; one that declares none is given
+    the scenario's gains as they are.
     """
     if controller is None:
         return scenario, None
@@ -207,7 +209,10 @@ def _controller_choice(
             built = as_factory(controller, f"controller {name}")
             declare_gains(name, controller)
     gains = scenario.controller.gains
-    if gains.name == "tuned" or (gains.name == "paper" and not paper_gains_apply(name)):
+    declared = name in GAIN_SPACES  # a controller that names no gains takes the numbers given
+    if declared and (
+        gains.name == "tuned" or (gains.name == "paper" and not paper_gains_apply(name))
+    ):
         gains = named_gains(default_gain_set(name) if gains.name == "paper" else "tuned", name)
     spec = replace(scenario.controller, name=name, gains=gains)
     return replace(scenario, controller=spec), built

@@ -235,6 +235,8 @@ class ArmTrackingEnv(gym.Env[FloatArray, FloatArray]):
 
 
 def _scenario(source: ScenarioSource | None, overrides: dict[str, Any]) -> Scenario:
+    if isinstance(source, Scenario) and not overrides:
+        return source  # as built (its controller, unused here, need not be importable)
     if source is None:
         source = _default_scenario_path()
     return load_scenario(source, **overrides)

@@ -79,6 +79,7 @@ def main() -> None:
     duration = args.steps * 1e-4
     base = vlctrl.load_scenario(duration=duration, window=0.0, gains="tuned")
     mine = vlctrl.load_scenario(base, controller="my_controller:MyController")
+    assert mine.controller.gains.kp == 1e5  # its own tuned set
     vlctrl.run(base)  # compile (or load numba's cache) before timing
     rows: list[tuple[str, float, float, str]] = []
     load_before = os.getloadavg()[0]

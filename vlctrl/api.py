@@ -38,7 +38,7 @@ from vlctrl.control.registry import check_controller, register_controller
 from vlctrl.errors import ConfigError
 from vlctrl.results.mcap import DEFAULT_LOG_RATE_HZ, log_stride
 from vlctrl.results.records import run_record
-from vlctrl.scenario.gains import GAIN_SPACES, named_gains, paper_gains_apply
+from vlctrl.scenario.gains import GAIN_SET_NAMES, GAIN_SPACES, named_gains, paper_gains_apply
 from vlctrl.scenario.loading import default_gain_set, scenario_to_mapping
 from vlctrl.scenario.specs import Scenario
 from vlctrl.sim import runner
@@ -159,7 +159,7 @@ def load_scenario(source: ScenarioSource | None = None, **overrides: Any) -> Sce
     base: Mapping[str, Any] | None = None
     where = "scenario"
     if isinstance(source, Scenario):
-        base, where = scenario_to_mapping(source), f"scenario {source.name}"
+        base, where = _as_mapping(source), f"scenario {source.name}"
     elif isinstance(source, Mapping):
         base = source
     elif isinstance(source, str | Path):
@@ -171,6 +171,20 @@ def load_scenario(source: ScenarioSource | None = None, **overrides: Any) -> Sce
         )
     args = _parser().parse_args(argv)
     return scenario_from_args(args, base=base, source=where)
+
+
+def _as_mapping(scenario: Scenario) -> dict[str, Any]:
+    """The scenario as a mapping, a named gain set by name (a new controller gets its own)."""
+    out = scenario_to_mapping(scenario)
+    spec = scenario.controller
+    if spec.gains.name in GAIN_SET_NAMES:
+        try:
+            named = named_gains(spec.gains.name, spec.name)
+        except ConfigError:
+            named = None
+        if named == spec.gains:
+            out["controller"]["gains"] = spec.gains.name
+    return out
 
 
 def _as_scenario(source: ScenarioSource) -> Scenario:

@@ -47,6 +47,7 @@ the reference point with matplotlib on its Agg canvas (no window).
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -55,7 +56,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vlctrl.api import ScenarioSource, load_scenario
-from vlctrl.arm.kinematics import joint_positions, tip_jacobian
+from vlctrl.arm.kinematics import joint_positions, tip_position
 from vlctrl.errors import ConfigError
 from vlctrl.results.metrics import Metrics
 from vlctrl.scenario.specs import Scenario
@@ -127,6 +128,8 @@ class ArmTrackingEnv(gym.Env[FloatArray, FloatArray]):
         bound = np.broadcast_to(np.asarray(limits or (max_torque,), dtype=float), (links,))
         self.action_space = gym.spaces.Box(-bound, bound.copy(), dtype=np.float64)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (start,), dtype=np.float64)
+        conditions = self.scenario.conditions
+        self._blurred = conditions.noisy or conditions.delay_steps > 0
         self._episodes = 0
         self._last_tau = np.zeros(links)
         self._figure: Any = None
@@ -151,53 +154,50 @@ class ArmTrackingEnv(gym.Env[FloatArray, FloatArray]):
         self._episodes += 1
         self.stepper.reset(seed=noise_seed)
         self._last_tau = np.zeros(self.scenario.arm.links)
-        return self._observation(), self._info()
+        observation, error = self._observe()
+        return observation, self._info(error)
 
     def step(self, action: FloatArray) -> tuple[FloatArray, float, bool, bool, dict[str, Any]]:
         """Hold ``action`` [N m] over one control step."""
-        self._last_tau = self.stepper.step(action)
-        error = self.stepper.tip_error()
+        self._last_tau = tau = self.stepper.step(action)
+        observation, error = self._observe()
         diverged = self.stepper.status == "diverged"
-        reward = -_MM * float(np.hypot(error[0], error[1])) - self.torque_weight * float(
-            np.dot(self._last_tau, self._last_tau)
-        )
-        if diverged or not np.isfinite(reward):
+        reward = -_MM * math.hypot(error[0], error[1]) - self.torque_weight * float(tau @ tau)
+        if diverged or not math.isfinite(reward):
             reward = -_MM * float(np.sum(self.scenario.arm.lengths))  # the arm's reach, in mm
         truncated = not diverged and self.stepper.done >= self.stepper.steps
-        return self._observation(), reward, diverged, truncated, self._info(error)
+        return observation, reward, diverged, truncated, self._info(error)
 
-    def _observation(self) -> FloatArray:
-        lengths = self.stepper.lengths
-        q, qd = self.stepper.seen()
-        t = self.stepper.t
-        tip = joint_positions(lengths, q)[-1]
-        tip_velocity = tip_jacobian(lengths, q) @ qd
-        reference = np.asarray(self.stepper.reference.position(t), dtype=float)
-        reference_velocity = np.asarray(self.stepper.reference.velocity(t), dtype=float)
-        return np.concatenate(
-            [
-                q,
-                qd,
-                tip,
-                tip_velocity,
-                reference,
-                reference_velocity,
-                reference - tip,
-                reference_velocity - tip_velocity,
-            ]
-        )
+    def _observe(self) -> tuple[FloatArray, FloatArray]:
+        """The observation now, and the true tip error [m] (the same tip when nothing blurs it)."""
+        stepper = self.stepper
+        q, qd = stepper.seen()
+        t = stepper.t
+        points = joint_positions(stepper.lengths, q)
+        tip = points[-1]
+        lever = tip - points[:-1]  # joint i to the tip: J's column i turned back by 90 degrees
+        tip_velocity = np.array([-(lever[:, 1] @ qd), lever[:, 0] @ qd])
+        reference = np.asarray(stepper.reference.position(t), dtype=float)
+        reference_velocity = np.asarray(stepper.reference.velocity(t), dtype=float)
+        error = reference - tip
+        observation = np.concatenate(
+            [q, qd, tip, tip_velocity, reference, reference_velocity, error,
+             reference_velocity - tip_velocity]
+        )  # fmt: skip
+        if self._blurred or stepper.finished:  # the controller's view is not the true state
+            error = reference - tip_position(stepper.lengths, stepper.arms.qpos[0])
+        return observation, error
 
-    def _info(self, error: FloatArray | None = None) -> dict[str, Any]:
+    def _info(self, error: FloatArray) -> dict[str, Any]:
         stepper = self.stepper
         q, qd = stepper.state()
-        finished = stepper.finished
         return {
             "t": stepper.t,
             "q": q,
             "qd": qd,
-            "tip_error_m": stepper.tip_error() if error is None else error,
+            "tip_error_m": error.copy(),
             "tau": self._last_tau.copy(),
-            "status": stepper.status if finished else "running",
+            "status": stepper.status if stepper.finished else "running",
             "reason": stepper.reason,
         }
 

@@ -33,6 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 import vlctrl
+from vlctrl.references.trajectories import StackedReferences
 from vlctrl.scenario.gains import GainSpace
 
 FloatArray = NDArray[np.float64]
@@ -103,7 +104,7 @@ class StackedController(vlctrl.Controller):
 
     def __init__(self, controllers: Sequence[MyController]) -> None:
         self.lengths = np.stack([c.lengths for c in controllers])
-        self.references = [c.reference for c in controllers]
+        self.references = StackedReferences([c.reference for c in controllers])
         self.stiffness = np.array([c.stiffness for c in controllers])[:, None]
         self.damping = np.array([c.damping for c in controllers])[:, None]
 
@@ -113,7 +114,6 @@ class StackedController(vlctrl.Controller):
     def torques(self, t: float, q: FloatArray, qd: FloatArray) -> FloatArray:
         tip, jacobian = tip_and_jacobian(self.lengths, q)
         tip_velocity = np.einsum("bij,bj->bi", jacobian, qd)
-        position = np.stack([r.position(t) for r in self.references])
-        velocity = np.stack([r.velocity(t) for r in self.references])
+        position, velocity = self.references.position(t), self.references.velocity(t)
         force = self.stiffness * (position - tip) + self.damping * (velocity - tip_velocity)
         return np.einsum("bij,bi->bj", jacobian, force)

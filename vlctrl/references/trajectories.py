@@ -16,7 +16,7 @@ from __future__ import annotations
 import abc
 import csv
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -35,6 +35,7 @@ __all__ = [
     "TRAJECTORIES",
     "CsvTrajectory",
     "SinusoidTrajectory",
+    "StackedReferences",
     "Trajectory",
     "check_reachable",
     "make_trajectory",
@@ -122,6 +123,49 @@ class SinusoidTrajectory(Trajectory):
 
     def parameters(self) -> dict[str, Any]:
         return {**self._params, "offset": [float(v) for v in self.offset]}
+
+
+class StackedReferences:
+    """Several arms' references evaluated at once: ``position(t)``, ``velocity(t)`` are ``(B, 2)``.
+
+    For a controller's ``stack`` (`vlctrl.sim.batch`): sinusoid references
+    (circle, eight, knot) of any parameters are evaluated together in one
+    vectorised pass; other references one by one.
+
+    Args:
+        references: One per arm.
+    """
+
+    def __init__(self, references: Sequence[Trajectory]) -> None:
+        self.references = list(references)
+        self._packed = all(isinstance(r, SinusoidTrajectory) for r in self.references)
+        if self._packed:
+            sinusoids = [r for r in self.references if isinstance(r, SinusoidTrajectory)]
+            width = max(len(terms) for r in sinusoids for terms in r.terms)
+            self._offset = np.stack([r.offset for r in sinusoids])
+            self._amp = np.zeros((len(sinusoids), 2, width))
+            self._omega = np.zeros_like(self._amp)
+            self._phase = np.zeros_like(self._amp)
+            for b, reference in enumerate(sinusoids):
+                for axis, terms in enumerate(reference.terms):
+                    for k, term in enumerate(terms):
+                        self._amp[b, axis, k] = term.amplitude
+                        self._omega[b, axis, k] = term.omega
+                        self._phase[b, axis, k] = term.phase
+            self._rate = self._amp * self._omega
+
+    def position(self, t: float) -> FloatArray:
+        """Every arm's reference position at time ``t`` [m], ``(B, 2)``."""
+        if not self._packed:
+            return np.stack([np.asarray(r.position(t), dtype=float) for r in self.references])
+        angle = self._omega * t + self._phase
+        return self._offset + (self._amp * np.sin(angle)).sum(axis=-1)
+
+    def velocity(self, t: float) -> FloatArray:
+        """Every arm's reference velocity at time ``t`` [m/s], ``(B, 2)``."""
+        if not self._packed:
+            return np.stack([np.asarray(r.velocity(t), dtype=float) for r in self.references])
+        return (self._rate * np.cos(self._omega * t + self._phase)).sum(axis=-1)
 
 
 class CsvTrajectory(Trajectory):

@@ -388,15 +388,15 @@ class ArmSet:
                     else:
                         q_seen, qd_seen = self._seen_state(b, row0 + j, noise, j - first)
                     tau_rec[b, j] = self.controllers[b].torques(time_j, q_seen, qd_seen)
-            for b in active:
-                tau = tau_rec[b, j]
-                finite = math.isfinite(float(np.sum(tau)))
-                tau_rec[b, j] = np.clip(tau, -self.limits[b], self.limits[b])
-                huge = finite and not bool(np.all(np.abs(tau_rec[b, j]) <= MJ_MAXVAL))
-                if not finite or (self.isolate and huge):  # as `run_law_rows` does
-                    self.stop_row[b] = j
-                    self.redo[b] = self.isolate and huge
-                    self.stop(np.arange(self.arms) == b)
+            # every arm's row at once, as `run_law_rows` judges each (inactive rows are unused)
+            rows = tau_rec[:, j]
+            finite = np.isfinite(rows.sum(axis=1))
+            np.clip(rows, -self.limits, self.limits, out=rows)
+            huge = finite & ~np.all(np.abs(rows) <= MJ_MAXVAL, axis=1)
+            for b in np.flatnonzero(self.active & (~finite | (self.isolate & huge))).tolist():
+                self.stop_row[b] = j
+                self.redo[b] = self.isolate and bool(huge[b])
+                self.stop(np.arange(self.arms) == b)
             if not self.active.any():
                 return j, False
             self.ctrl[:, :links] = np.where(self.active[:, None], tau_rec[:, j], 0.0)

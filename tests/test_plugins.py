@@ -297,3 +297,25 @@ def test_the_gain_space_of_a_built_in_is_never_replaced(outside: None) -> None:
     before = GAIN_SPACES["virtual-link"]
     declare_gains("virtual-link", Pretender)
     assert GAIN_SPACES["virtual-link"] is before
+
+
+def test_stacked_references_are_each_reference(tmp_path: Path) -> None:
+    from vlctrl.references.trajectories import StackedReferences, make_trajectory
+
+    start = np.array([0.02, 0.11])
+    references = [
+        make_trajectory("circle", {"amplitude": 0.005}, start),
+        make_trajectory("eight", {}, start + 0.001),
+        make_trajectory("knot", {"a": 3.0, "b": 6.0}, start),
+    ]
+    csv = tmp_path / "path.csv"
+    csv.write_text("t,x,y\n0,0.02,0.11\n1,0.03,0.11\n2,0.03,0.12\n3,0.02,0.12\n")
+    for group in (references, [*references, make_trajectory("csv", {"path": str(csv)}, start)]):
+        stacked = StackedReferences(group)
+        for t in (0.0, 0.37, 1.5):
+            np.testing.assert_allclose(
+                stacked.position(t), [r.position(t) for r in group], rtol=0, atol=1e-15
+            )
+            np.testing.assert_allclose(
+                stacked.velocity(t), [r.velocity(t) for r in group], rtol=0, atol=1e-15
+            )

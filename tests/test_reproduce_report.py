@@ -27,11 +27,15 @@ from vlctrl.studies.reproduce.analysis_results import (
 from vlctrl.studies.reproduce.cases import (
     CASES,
     GAIN_SETS,
+    PAPER_LEVEL,
+    PI_MODES,
     PLANES,
     CaseKey,
+    DecompositionKey,
     ReproduceSettings,
     SweepKey,
 )
+from vlctrl.studies.reproduce.decomposition import Decomposition, ErrorStats, VariantRun
 from vlctrl.studies.reproduce.plan import RecordedKey
 from vlctrl.studies.reproduce.report import DRIFT_ROWS, render_report
 from vlctrl.studies.reproduce.reproduction import Reproduction, WallTime
@@ -42,6 +46,7 @@ from vlctrl.studies.reproduce.results import (
     RecordedRun,
     Sweep,
     SweepCell,
+    select_paper_level_gains,
 )
 
 TUNED = Gains(kp=300.0, ki=3e5, name="tuned")
@@ -70,32 +75,77 @@ def _case_result(key: CaseKey) -> CaseResult:
 
 def _sweep() -> Sweep:
     cells = []
-    for case in CASES:
-        for kp in (paper.KP, 300.0):
-            for ki in (paper.KI, 3e5):
-                good = kp == 300.0 and ki == 3e5
-                cells.append(
-                    SweepCell(
-                        key=SweepKey(case.name, kp, ki),
-                        status="diverged" if (kp, ki) == (300.0, paper.KI) else "completed",
-                        max_abs_error_mm=XY(0.001, 0.002) if good else XY(16.6, 12.4),
-                        rms_error_mm=XY(0.0005, 0.001) if good else XY(7.8, 6.8),
-                        peak_torque_nm=0.891 if good else 0.0046,
-                        meets_stated_max=good,
-                        meets_stated_rms=good,
+    for pi in PI_MODES:
+        for case in CASES:
+            for kp in (paper.KP, 300.0):
+                for ki in (paper.KI, 3e5):
+                    # only the continuous PI's tuned point meets the stated errors
+                    good = kp == 300.0 and ki == 3e5
+                    meets = good and pi == "continuous"
+                    cells.append(
+                        SweepCell(
+                            key=SweepKey(case.name, kp, ki, pi),
+                            status="diverged" if (kp, ki) == (300.0, paper.KI) else "completed",
+                            max_abs_error_mm=XY(0.0004, 0.0007)
+                            if meets
+                            else (XY(0.0004, 0.005) if good else XY(16.6, 12.4)),
+                            rms_error_mm=XY(0.0002, 0.0003) if good else XY(7.8, 6.8),
+                            peak_torque_nm=0.891 if good else 0.0046,
+                            meets_stated_max=meets,
+                            meets_stated_rms=good,
+                        )
                     )
-                )
     return Sweep(tuple(cells))
+
+
+def _decompositions() -> tuple[Decomposition, ...]:
+    def stats(x: float, y: float) -> ErrorStats:
+        return ErrorStats(XY(abs(x), abs(y)), XY(x, y), XY(abs(x), abs(y)))
+
+    found = []
+    for gain_set, gains in (("tuned", TUNED), (PAPER_LEVEL, Gains(300.0, 3e5, PAPER_LEVEL))):
+        for case in CASES:
+            # a start-up offset of -5 um along y, 2.5 um at dt/2, on a 7 um bandwidth error
+            runs = {
+                "tustin": VariantRun("completed", 1e-4, stats(0.0, -0.012), 0.9, 1.0),
+                "tustin-cancelled": VariantRun("completed", 1e-4, stats(0.0, -0.007), 0.9, 1.0),
+                "continuous": VariantRun("completed", 1e-4, stats(0.0, -0.007), 0.9, 1.0),
+                "tustin-half-dt": VariantRun("completed", 5e-5, stats(0.0, -0.0095), 0.9, 2.0),
+                "continuous-half-dt": VariantRun("completed", 5e-5, stats(0.0, -0.007), 0.9, 2.0),
+            }
+            components = {
+                "bandwidth": stats(0.0, -0.007),
+                "hold": stats(0.0, -3e-6),
+                "start_up": stats(0.0, -0.005),
+                "total": stats(0.0, -0.012),
+            }
+            found.append(
+                Decomposition(
+                    key=DecompositionKey(case.name, gain_set),
+                    gains=gains,
+                    dt_s=1e-4,
+                    window_s=(1.0, 5.0),
+                    reference_velocity_m_s=(0.0, 0.1),
+                    runs=runs,
+                    components=components,
+                    wall_time_s=7.0,
+                )
+            )
+    return tuple(found)
 
 
 def _recorded() -> tuple[RecordedRun, ...]:
     drift = DriftSummary(8, (9e-4, -2e-4, 1e-4), (3e-3, -1e-3, 5e-4), 0.002, 1.26, 5.03)
     runs = []
-    keys = [RecordedKey(CaseKey(c.name, p, g)) for c in CASES for p in PLANES for g in GAIN_SETS]
-    keys += [RecordedKey(CaseKey(c.name, "horizontal", "tuned"), half_dt=True) for c in CASES]
+    keys = [
+        RecordedKey(CaseKey(c.name, p, g, "tustin"))
+        for c in CASES
+        for p in PLANES
+        for g in GAIN_SETS
+    ]
     keys += [key for key in DRIFT_ROWS if key not in keys]
     for key in keys:
-        half = 0.5 if key.half_dt else 1.0
+        half = 1.0
         runs.append(
             RecordedRun(
                 name=f"{key.case.plane}-{key.case.case}-{key.case.gain_set}-{key.controller}",
@@ -111,7 +161,7 @@ def _recorded() -> tuple[RecordedRun, ...]:
                 figures=(
                     str(OUT / "figures" / f"{key.case.case}-{key.case.gain_set}" / "error.png"),
                 )
-                if key.case.plane == "horizontal" and not key.half_dt
+                if key.case.plane == "horizontal"
                 else None,
                 wall_time_s=1.0,
             )
@@ -146,8 +196,9 @@ def _analysis() -> AnalysisResult:
         *((-0.0141, 0.0169), (-0.0141, -0.0169)),
     )
     predicted = tuple(
-        PredictedError(CaseKey(c.name, "horizontal", g), XY(7.11, 9.94), XY(5.02, 6.85))
+        PredictedError(CaseKey(c.name, "horizontal", g, pi), XY(7.11, 9.94), XY(5.02, 6.85))
         for g in GAIN_SETS
+        for pi in PI_MODES
         for c in CASES
     )
     gravity = GravitySummary((0.00831, 4.52e-5, -0.00108), (-0.0354, 0.229), 0.000985, 23.1)
@@ -163,12 +214,21 @@ def _analysis() -> AnalysisResult:
 
 
 def _reproduction() -> Reproduction:
-    keys = [CaseKey(c.name, p, g) for c in CASES for p in PLANES for g in GAIN_SETS]
+    keys = [
+        CaseKey(c.name, p, g, pi)
+        for pi in PI_MODES
+        for c in CASES
+        for p in PLANES
+        for g in GAIN_SETS
+    ]
+    sweep = _sweep()
     return Reproduction(
         settings=ReproduceSettings(workers=2),
         cases=tuple(_case_result(key) for key in keys),
-        sweep=_sweep(),
+        sweep=sweep,
+        paper_level=select_paper_level_gains(sweep),
         recorded=_recorded(),
+        decompositions=_decompositions(),
         analysis=_analysis(),
         wall_time=WallTime(40.4, 25.2, 66.0),
         versions={"vlctrl": "0.1.0", "mujoco": "9.9", "numpy": "9.9"},
@@ -181,6 +241,10 @@ def test_report_renders_the_hand_built_numbers() -> None:
     text = render_report(_reproduction(), OUT)
     lines = text.splitlines()
     assert lines[0] == "# Reproduction of Sutar et al. (2013), Section V"
+    # the paper's method and the digital controller are kept apart, the first first
+    continuous = text.index("### What the paper's method gives: Fig. 8 in continuous time")
+    digital = text.index("### What a 10 kHz digital controller gives: the Tustin PI")
+    assert continuous < digital < text.index("## 2. Figures")
     assert "| Case I (circle) | x | 0.0033 | 16.6 | 7.83 | 5e+03 | 0.0166 | 0.00783 | 5 |" in lines
     assert (
         "- Horizontal plane, the tuned gains: vlctrl's max |e| is 3.5 to 22 times the paper's "
@@ -189,14 +253,31 @@ def test_report_renders_the_hand_built_numbers() -> None:
     assert "![circle, tuned gains: error](figures/circle-tuned/error.png)" in lines
     assert "| paper | x | 7.68 / 7.68 | 0.442 | - | 0 |" in lines  # NaN settling time is "-"
     assert "| 0.5 | 17 / 0.0046 | 17 / 0.0046 |" in lines
-    assert "| 300 | div | 0.002 / 0.89 **max** |" in lines
+    assert "| 300 | div | 0.0007 / 0.89 **max** |" in lines  # continuous
+    assert "| 300 | div | 0.005 / 0.89 *rms* |" in lines  # digital
     assert any(line.startswith("1 of 4 grid points reach the stated error") for line in lines)
-    assert "| Case II | y | 0 | 0 | -0.005 | -0.0025 | 2 |" in lines
+    # the frontier and the paper-level gains
+    assert (
+        "| 300 | 300000 | 0.891 | 0.0004 / 0.0007 | 0.0004 / 0.0007 | 0.0004 / 0.0007 "
+        "| eight x: 0.541 | Ki 0.01: not completed |" in lines
+    )
+    assert "**Kp = 300 N s/m, Ki = 300000 N/m, peak joint torque 0.891 N m**" in text
+    assert "The digital PI (Tustin, 10 kHz): 0 of 4 pairs of the grid meet" in text
+    # the decomposition and the offset's halving
+    assert (
+        "| Case II | y | 0.0023 | 0.012 | 0.007 (0.58) | 3e-06 (0.00025) | 0.005 (0.42) "
+        "| -0.005 | -0.005 |" in lines
+    )
+    assert "| Case II | y | 0.1 | -0.005 | -0.012 | -0.007 | -0.005 | -0.0025 | 2 |" in lines
     assert "- Gravity torques at q0: 0.00831, 4.52e-05, -0.00108 N m; matching tip effort F = " in (
         text
     )
     assert "largest relative difference of 48 metrics: 1e+03." in text
-    assert text.endswith("the max errors: 0.\n")
+    assert "largest relative difference of 24 max errors: 9." in text
+    assert text.endswith(
+        "so no batch needed rerunning (`vlctrl.studies.reproduce.run."
+        "rerun_beside_stopped_continuous`).\n"
+    )
     assert "\n\n\n" not in text
 
 
@@ -205,13 +286,23 @@ def test_report_is_strict_about_the_fields_it_names(tmp_path: Path) -> None:
     failed = RecordedRun.failed("x", DRIFT_ROWS[3], "diverged at t = 0.1 s")
     variants = [
         base,
-        replace(base, settings=ReproduceSettings(figures=False, sweep=False), sweep=Sweep()),
+        replace(
+            base,
+            settings=ReproduceSettings(figures=False, sweep=False),
+            sweep=Sweep(),
+            paper_level=select_paper_level_gains(Sweep()),
+            decompositions=(),
+            continuous_reruns=3,
+        ),
         replace(
             base,
             cases=tuple(replace(c, status="diverged") for c in base.cases),
             recorded=tuple(
                 failed if run.key == DRIFT_ROWS[3] else replace(run, figure_error="boom")
                 for run in base.recorded
+            ),
+            decompositions=tuple(
+                replace(d, components={}, error="diverged") for d in base.decompositions
             ),
         ),
     ]
@@ -230,10 +321,24 @@ def test_report_is_strict_about_the_fields_it_names(tmp_path: Path) -> None:
 def test_json_products_come_from_the_typed_results() -> None:
     reproduction = _reproduction()
     record = reproduction.cases[0].to_json()
-    assert list(record)[:5] == ["case", "paper_case", "scenario_file", "plane", "gain_set"]
+    assert list(record)[:6] == ["case", "paper_case", "scenario_file", "plane", "gain_set", "pi"]
     assert record["paper_stated_error_mm"] == paper.STATED_ERRORS_MM["circle"]
     cell = reproduction.sweep.to_json()[0]
-    assert list(cell)[:3] == ["case", "kp", "ki"]
+    assert list(cell)[:4] == ["case", "kp", "ki", "pi"]
+    table = reproduction.reproduction_json()
+    assert list(table) == ["records", "paper_level_gains"]
+    assert {(r["pi"], r["plane"], r["gain_set"]) for r in table["records"]} == {
+        (pi, plane, g) for pi in PI_MODES for plane in PLANES for g in GAIN_SETS
+    }
+    assert table["paper_level_gains"] == {
+        "pi": "continuous",
+        "kp": 300.0,
+        "ki": 3e5,
+        "peak_torque_nm": 0.891,
+        "max_abs_error_mm": {c.name: {"x": 0.0004, "y": 0.0007} for c in CASES},
+    }
+    splits = reproduction.analysis_json()["decompositions"]
+    assert list(splits["circle-tuned"])[:2] == ["case", "gain_set"]
     loops = reproduction.analysis_json()["analysis"]["loops"]["paper"]
     assert list(loops["bandwidth_rad_s"])[:2] == ["mode1_discrete", "mode1_continuous"]
     assert list(loops["step"]["x"])[:2] == ["RiseTime", "SettlingTime"]

@@ -51,6 +51,12 @@ def register(subparsers: Any) -> None:
         "--animation", action="store_true", help="also write each case's animation.gif (slow)"
     )
     parser.add_argument("--no-sweep", action="store_true", help="skip the Kp x Ki sweep")
+    parser.add_argument(
+        "--sweep-kp", metavar="KP[,KP...]", help="the sweep's Kp values, N s/m (default: its grid)"
+    )
+    parser.add_argument(
+        "--sweep-ki", metavar="KI[,KI...]", help="the sweep's Ki values, N/m (default: its grid)"
+    )
     parser.set_defaults(handler=handle)
 
 
@@ -69,6 +75,9 @@ def _command(args: argparse.Namespace) -> str:
     ):
         if on:
             words.append(flag)
+    for flag, values in (("--sweep-kp", args.sweep_kp), ("--sweep-ki", args.sweep_ki)):
+        if values is not None:
+            words += [flag, values]
     if args.executor != "local":
         words += ["--executor", args.executor]
     if args.workers is not None:
@@ -94,6 +103,17 @@ def handle(args: argparse.Namespace) -> int:
         raise ConfigError("--window takes START [END] in seconds")
     if args.workers is not None and args.workers < 1:
         raise ConfigError(f"--workers must be at least 1, got {args.workers}")
+    grid: dict[str, tuple[float, ...]] = {}
+    for name, flag, values in (
+        ("sweep_kp", "--sweep-kp", args.sweep_kp),
+        ("sweep_ki", "--sweep-ki", args.sweep_ki),
+    ):
+        if values is not None:
+            try:
+                grid[name] = tuple(float(v) for v in values.split(","))
+            except ValueError:
+                message = f"{flag} takes numbers separated by commas, got {values!r}"
+                raise ConfigError(message) from None
     window = None
     if args.window is not None:
         window = (args.window[0], args.window[1] if len(args.window) == 2 else None)
@@ -105,6 +125,7 @@ def handle(args: argparse.Namespace) -> int:
         figures=not args.no_figures,
         animation=args.animation,
         sweep=not args.no_sweep,
+        **grid,
     )
     # Validate the case scenarios before touching the output directory.
     for case in CASES:

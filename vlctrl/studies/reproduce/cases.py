@@ -1,12 +1,20 @@
 """The paper's three cases, what a reproduction runs them with, and the scenario of each run.
 
-A run of the table is named by a `CaseKey` (case, plane, gain set), a point of
-the Kp x Ki grid by a `SweepKey` (case, Kp, Ki); both are small frozen values
-so that another axis is one more field.
+A run of the table is named by a `CaseKey` (case, plane, gain set, PI), a
+point of the Kp x Ki grid by a `SweepKey` (case, Kp, Ki, PI); both are small
+frozen values so that another axis is one more field.
+
+Every run is made with both forms of the paper's PI (`PI_MODES`):
+``continuous``, Fig. 8 as the one continuous system the paper simulates (its
+integral a state MuJoCo integrates with the arm, the law evaluated at every
+RK4 stage: what the paper's method gives), and ``tustin``, the digital PI at
+the control step with its torque held (what a 10 kHz digital controller
+gives), `vlctrl.control.pi`.
 """
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
@@ -21,11 +29,14 @@ from vlctrl.scenario.specs import Gains, Scenario
 __all__ = [
     "CASES",
     "GAIN_SETS",
+    "PAPER_LEVEL",
+    "PI_MODES",
     "PLANES",
     "SWEEP_KI",
     "SWEEP_KP",
     "Case",
     "CaseKey",
+    "DecompositionKey",
     "ReproduceSettings",
     "SweepKey",
     "case_by_name",
@@ -63,8 +74,19 @@ CASES = (
 )
 PLANES = ("horizontal", "vertical")
 GAIN_SETS = ("paper", "tuned")
-SWEEP_KP = (0.5, 2.0, 8.0, 30.0, 100.0, 300.0, 600.0)  # [N s/m]; 0.5 is Table III's
-SWEEP_KI = (0.01, 1.0, 100.0, 1e4, 1e5, 3e5, 1e6)  # [N/m]; 0.01 is Table III's
+# The paper's method first (Fig. 8 in continuous time), then the 10 kHz digital controller.
+PI_MODES = ("continuous", "tustin")
+# The name of the gains `results.select_paper_level_gains` picks from the continuous sweep.
+PAPER_LEVEL = "paper-level"
+# The Kp x Ki grid, run on every case with both PIs. Table III's (0.5, 0.01) and the tuned
+# (300, 3e5) are on it. Ki runs past where the continuous PI first meets the stated errors on
+# all three cases (between 6e5 and 1e6: its error falls as 1/Ki) to where the digital PI goes
+# unstable (1e7 at Kp <= 300); Kp from Table III's to 1000, dense at 30-300, where the
+# lowest-torque pair lies, and down to 10, below which the continuous loop is too lightly
+# damped to meet them. At Kp = 2000 both PIs diverge at this step (the continuous one because
+# RK4 at 1e-4 s no longer integrates the stiff loop), so the grid stops at 1000.
+SWEEP_KP = (0.5, 10.0, 30.0, 100.0, 150.0, 300.0, 1000.0)  # [N s/m]
+SWEEP_KI = (0.01, 1e4, 1e5, 3e5, 6e5, 1e6, 3e6, 1e7)  # [N/m]
 
 
 def case_by_name(name: str) -> Case:
@@ -77,17 +99,19 @@ def case_by_name(name: str) -> Case:
 
 @dataclass(frozen=True)
 class CaseKey:
-    """Which run of the table: a case in a plane with a gain set.
+    """Which run of the table: a case in a plane with a gain set and a form of the PI.
 
     Attributes:
         case: The case's name (`Case.name`).
         plane: ``horizontal`` or ``vertical``.
         gain_set: ``paper`` (Table III) or ``tuned``.
+        pi: ``continuous`` (the paper's method) or ``tustin`` (the digital PI), `PI_MODES`.
     """
 
     case: str
     plane: str
     gain_set: str
+    pi: str
 
     def to_json(self) -> dict[str, Any]:
         """The key's fields, in order, as a record's leading values."""
@@ -102,11 +126,30 @@ class SweepKey:
         case: The case's name.
         kp: Kp [N s/m].
         ki: Ki [N/m].
+        pi: ``continuous`` or ``tustin`` (`PI_MODES`).
     """
 
     case: str
     kp: float
     ki: float
+    pi: str
+
+    def to_json(self) -> dict[str, Any]:
+        """The key's fields, in order, as a record's leading values."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+@dataclass(frozen=True)
+class DecompositionKey:
+    """Which decomposition of the digital PI's error: a case (horizontal) with a gain set.
+
+    Attributes:
+        case: The case's name.
+        gain_set: ``tuned``, or `PAPER_LEVEL` (the pair `results.select_paper_level_gains` picks).
+    """
+
+    case: str
+    gain_set: str
 
     def to_json(self) -> dict[str, Any]:
         """The key's fields, in order, as a record's leading values."""
@@ -134,6 +177,8 @@ class ReproduceSettings:
         figures: Write the figures of each case.
         animation: Also write each case's animation.gif (slow).
         sweep: Run the Kp x Ki grid.
+        sweep_kp: The grid's Kp values [N s/m] (default `SWEEP_KP`).
+        sweep_ki: The grid's Ki values [N/m] (default `SWEEP_KI`).
     """
 
     duration: float | None = None
@@ -143,6 +188,14 @@ class ReproduceSettings:
     figures: bool = True
     animation: bool = False
     sweep: bool = True
+    sweep_kp: tuple[float, ...] = SWEEP_KP
+    sweep_ki: tuple[float, ...] = SWEEP_KI
+
+    def __post_init__(self) -> None:
+        for name in ("sweep_kp", "sweep_ki"):
+            values = getattr(self, name)
+            if not values or any(not (math.isfinite(v) and v >= 0) for v in values):
+                raise ConfigError(f"{name} must be gains >= 0, got {values!r}")
 
     def resolved_workers(self) -> int:
         """The worker count actually used (every core when unset)."""
@@ -158,6 +211,8 @@ class ReproduceSettings:
             "figures": self.figures,
             "animation": self.animation,
             "sweep": self.sweep,
+            "sweep_kp": list(self.sweep_kp),
+            "sweep_ki": list(self.sweep_ki),
         }
 
 
@@ -168,6 +223,7 @@ def case_scenario(
     settings: ReproduceSettings,
     *,
     gains: Gains | None = None,
+    pi: str | None = None,
     dt: float | None = None,
     controller: str | None = None,
     name: str | None = None,
@@ -180,12 +236,15 @@ def case_scenario(
         gain_set: A named gain set (used when ``gains`` is None, and in the default name).
         settings: Duration and window overrides.
         gains: Explicit gains instead of the named set.
+        pi: ``continuous`` or ``tustin`` (None keeps the case file's, the digital PI).
         dt: Control step [s] instead of the case file's.
         controller: Another controller than the case file's.
-        name: The scenario's name (default ``CASE-PLANE-GAINSET``).
+        name: The scenario's name (default ``CASE-PLANE-GAINSET``, ``-PI`` appended if given).
     """
     base = load_scenario_file(scenarios_dir() / case.file)
     override: dict[str, Any] = {"arm": {"plane": plane}, "controller": {}, "sim": {}}
+    if pi is not None:
+        override["controller"]["pi"] = pi
     if gains is not None:
         override["controller"]["gains"] = {"kp": gains.kp, "ki": gains.ki, "name": gains.name}
     else:
@@ -202,5 +261,6 @@ def case_scenario(
     merged = merge_mappings(base, override)
     if isinstance(base.get("controller", {}).get("gains"), str):
         merged["controller"]["gains"] = override["controller"]["gains"]
-    merged["name"] = name or f"{case.name}-{plane}-{gain_set}"
+    default_name = f"{case.name}-{plane}-{gain_set}" + ("" if pi is None else f"-{pi}")
+    merged["name"] = name or default_name
     return scenario_from_mapping(merged, source=f"{case.file} ({plane}, {gain_set})")

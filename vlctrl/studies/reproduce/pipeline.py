@@ -1,8 +1,10 @@
 """`reproduce`: plan the runs, run them, and write report.md and the JSON products.
 
-The table's data (``reproduction.json``, ``sweep.json``) is written as soon as
-it is measured, so that a run stopped later still leaves it; ``analysis.json``
-and ``report.md`` follow the recorded runs and the analysis.
+The table's data (``reproduction.json`` with the paper-level gains the
+continuous sweep gives, ``sweep.json``) is written as soon as it is measured,
+so that a run stopped later still leaves it; ``analysis.json`` and
+``report.md`` follow the recorded runs, the decompositions (with the tuned
+and the paper-level gains) and the analysis.
 """
 
 from __future__ import annotations
@@ -17,9 +19,10 @@ from pathlib import Path
 from vlctrl.results.outputs import atomic_write_json, atomic_write_text, json_safe
 from vlctrl.results.records import versions
 from vlctrl.studies.reproduce.cases import ReproduceSettings
-from vlctrl.studies.reproduce.plan import plan
+from vlctrl.studies.reproduce.plan import paper_level_jobs, plan
 from vlctrl.studies.reproduce.report import render_report
-from vlctrl.studies.reproduce.reproduction import Reproduction, WallTime
+from vlctrl.studies.reproduce.reproduction import Reproduction, WallTime, reproduction_json
+from vlctrl.studies.reproduce.results import select_paper_level_gains
 from vlctrl.studies.reproduce.run import run_recorded_and_analysis, run_table_and_sweep
 
 __all__ = ["FIGURES_DIR", "PRODUCTS", "prepare_products", "reproduce"]
@@ -58,30 +61,41 @@ def reproduce(
     started = time.perf_counter()
     runs = plan(settings)
 
-    cases, sweep = run_table_and_sweep(runs, say)
+    cases, sweep, reruns = run_table_and_sweep(runs, say)
     table_wall = time.perf_counter() - started
-    atomic_write_json(out / "reproduction.json", [case.to_json() for case in cases])
+    paper_level = select_paper_level_gains(sweep, "continuous")
+    atomic_write_json(out / "reproduction.json", reproduction_json(cases, paper_level))
     atomic_write_json(out / "sweep.json", sweep.to_json())
 
-    say(f"recorded runs (figures, sag, floor, drift): {len(runs.recorded)} runs")
+    splits = runs.decompositions + paper_level_jobs(settings, paper_level.gains)
+    say(
+        f"recorded runs (figures, sag, drift): {len(runs.recorded)} runs; "
+        f"{len(splits)} decompositions"
+    )
     recorded_start = time.perf_counter()
-    recorded, analysis = run_recorded_and_analysis(runs, out / FIGURES_DIR, say)
+    recorded, decompositions, analysis = run_recorded_and_analysis(
+        runs, out / FIGURES_DIR, say, decompositions=splits
+    )
     recorded_wall = time.perf_counter() - recorded_start
 
     reproduction = Reproduction(
         settings=settings,
         cases=cases,
         sweep=sweep,
+        paper_level=paper_level,
         recorded=recorded,
+        decompositions=decompositions,
         analysis=analysis,
         wall_time=WallTime(table_wall, recorded_wall, time.perf_counter() - started),
         versions=versions(),
         cpu_count=os.cpu_count(),
         command=command,
+        continuous_reruns=reruns,
     )
-    report = render_report(reproduction, out)
+
+    # analysis.json before the report, so that a report that fails to render loses no numbers
     total = time.perf_counter() - started
     reproduction = replace(reproduction, wall_time=replace(reproduction.wall_time, total_s=total))
     atomic_write_json(out / "analysis.json", json_safe(reproduction.analysis_json()))
-    atomic_write_text(out / "report.md", report)
+    atomic_write_text(out / "report.md", render_report(reproduction, out))
     return reproduction

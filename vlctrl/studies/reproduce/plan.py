@@ -2,12 +2,18 @@
 
 `plan` turns `ReproduceSettings` into a `ReproductionPlan`:
 
-- the table: each case x plane x gain set (`CaseRun`);
-- the sweep: each case x Kp x Ki of the grid, horizontal plane (`SweepRun`);
+- the table: each case x plane x gain set x PI (`CaseRun`);
+- the sweep: each case x Kp x Ki of the grid x PI, horizontal plane (`SweepRun`);
 - the recorded runs, whose recording is analysed where they run (`RecordedJob`):
-  each case with figures, the vertical runs (the sag), the tuned runs at half
-  the control step (the error floor) and the drift runs of the redundant joint;
+  each case with figures, the vertical runs (the sag) and the drift runs of
+  the redundant joint, all with the digital PI;
+- the decompositions of the digital PI's error (`DecompositionJob`, see
+  `vlctrl.studies.reproduce.decomposition`) with the tuned gains;
 - the inputs of the linearised-loop analysis (the circle, and the gain sets).
+
+The one set of runs that depends on a result is planned when that result is
+in: `paper_level_jobs`, the decompositions with the gains the continuous
+sweep picks (`vlctrl.studies.reproduce.results.select_paper_level_gains`).
 """
 
 from __future__ import annotations
@@ -21,17 +27,28 @@ from vlctrl.studies.reproduce.analysis import reference_for
 from vlctrl.studies.reproduce.cases import (
     CASES,
     GAIN_SETS,
+    PAPER_LEVEL,
+    PI_MODES,
     PLANES,
-    SWEEP_KI,
-    SWEEP_KP,
     Case,
     CaseKey,
+    DecompositionKey,
     ReproduceSettings,
     SweepKey,
     case_scenario,
 )
 
-__all__ = ["CaseRun", "RecordedJob", "RecordedKey", "ReproductionPlan", "SweepRun", "plan"]
+__all__ = [
+    "CaseRun",
+    "DecompositionJob",
+    "RecordedJob",
+    "RecordedKey",
+    "ReproductionPlan",
+    "SweepRun",
+    "decomposition_jobs",
+    "paper_level_jobs",
+    "plan",
+]
 
 
 @dataclass(frozen=True)
@@ -39,7 +56,7 @@ class CaseRun:
     """One run of the table.
 
     Attributes:
-        key: Its case, plane and gain set.
+        key: Its case, plane, gain set and PI.
         case: The case it runs.
         scenario: What runs.
     """
@@ -54,7 +71,7 @@ class SweepRun:
     """One point of the Kp x Ki grid.
 
     Attributes:
-        key: Its case and gains.
+        key: Its case, gains and PI.
         scenario: What runs.
     """
 
@@ -64,17 +81,15 @@ class SweepRun:
 
 @dataclass(frozen=True)
 class RecordedKey:
-    """Which recorded run: the table's run it repeats or varies, by controller and control step.
+    """Which recorded run: the table's run it repeats or varies, by controller.
 
     Attributes:
-        case: The case, plane and gain set.
+        case: The case, plane, gain set and PI.
         controller: The controller that runs (the case files' is ``virtual-link``).
-        half_dt: Whether it runs at half the case's control step.
     """
 
     case: CaseKey
     controller: str = "virtual-link"
-    half_dt: bool = False
 
 
 @dataclass(frozen=True)
@@ -99,14 +114,42 @@ class RecordedJob:
 
 
 @dataclass(frozen=True)
+class DecompositionJob:
+    """The runs that split the digital PI's error on one case (horizontal plane) by its causes.
+
+    Attributes:
+        name: Its name in ``analysis.json`` (``decompositions``).
+        key: Its case and gain set.
+        gains: The gains every run uses.
+        runs: ``(variant, scenario)`` per run, variants of
+            `vlctrl.studies.reproduce.decomposition.VARIANTS` and ``HALF_DT_VARIANTS``;
+            ``tustin-cancelled`` runs ``tustin``'s scenario with its start-up error
+            cancelled (an initial integral, set when it runs).
+    """
+
+    name: str
+    key: DecompositionKey
+    gains: Gains
+    runs: tuple[tuple[str, Scenario], ...]
+
+    def scenario(self, variant: str) -> Scenario:
+        """The scenario of run ``variant``."""
+        for name, scenario in self.runs:
+            if name == variant:
+                return scenario
+        raise KeyError(variant)
+
+
+@dataclass(frozen=True)
 class ReproductionPlan:
     """Everything a reproduction runs, in the order it runs it.
 
     Attributes:
         settings: What was asked for.
-        cases: The table's runs, case x plane x gain set.
+        cases: The table's runs, case x plane x gain set x PI.
         sweep: The grid's runs (empty without the sweep).
         recorded: The recorded runs, the slowest first.
+        decompositions: The decompositions of the digital PI's error with the tuned gains.
         arm_scenario: The scenario whose arm is linearised (Case I, horizontal, Table III).
         loop_gains: The gain sets the loop is analysed with, by name.
     """
@@ -115,6 +158,7 @@ class ReproductionPlan:
     cases: tuple[CaseRun, ...]
     sweep: tuple[SweepRun, ...]
     recorded: tuple[RecordedJob, ...]
+    decompositions: tuple[DecompositionJob, ...]
     arm_scenario: Scenario
     loop_gains: tuple[tuple[str, Gains], ...]
 
@@ -138,10 +182,11 @@ def _circle_period(scenario: Scenario) -> float:
 def _case_runs(settings: ReproduceSettings) -> tuple[CaseRun, ...]:
     return tuple(
         CaseRun(
-            CaseKey(case.name, plane, gain_set),
+            CaseKey(case.name, plane, gain_set, pi),
             case,
-            case_scenario(case, plane, gain_set, settings),
+            case_scenario(case, plane, gain_set, settings, pi=pi),
         )
+        for pi in PI_MODES
         for case in CASES
         for plane in PLANES
         for gain_set in GAIN_SETS
@@ -153,20 +198,79 @@ def _sweep_runs(settings: ReproduceSettings) -> tuple[SweepRun, ...]:
         return ()
     return tuple(
         SweepRun(
-            SweepKey(case.name, kp, ki),
+            SweepKey(case.name, kp, ki, pi),
             case_scenario(
                 case,
                 "horizontal",
                 "sweep",
                 settings,
                 gains=Gains(kp=kp, ki=ki, name="sweep"),
-                name=f"{case.name}-sweep-kp{kp:g}-ki{ki:g}",
+                pi=pi,
+                name=f"{case.name}-sweep-kp{kp:g}-ki{ki:g}-{pi}",
             ),
         )
+        for pi in PI_MODES
         for case in CASES
-        for kp in SWEEP_KP
-        for ki in SWEEP_KI
+        for kp in settings.sweep_kp
+        for ki in settings.sweep_ki
     )
+
+
+def decomposition_jobs(
+    settings: ReproduceSettings,
+    gain_set: str,
+    gains: Gains,
+    half_dt: tuple[str, ...] = PI_MODES,
+) -> tuple[DecompositionJob, ...]:
+    """The decomposition of the digital PI's error on each case (horizontal) with ``gains``.
+
+    Args:
+        settings: Duration and window.
+        gain_set: The name the decompositions go by (``tuned``, `PAPER_LEVEL`).
+        gains: Kp [N s/m], Ki [N/m].
+        half_dt: The PIs also run at half the case's control step.
+    """
+    jobs = []
+    for case in CASES:
+        runs: list[tuple[str, Scenario]] = []
+        for half in (False, True):
+            for pi in half_dt if half else PI_MODES:
+                base = case_scenario(case, "horizontal", gain_set, settings, gains=gains, pi=pi)
+                suffix = "-half-dt" if half else ""
+                scenario = case_scenario(
+                    case,
+                    "horizontal",
+                    gain_set,
+                    settings,
+                    gains=gains,
+                    pi=pi,
+                    dt=base.sim.dt / 2 if half else None,
+                    name=f"{case.name}-horizontal-{gain_set}-{pi}{suffix}",
+                )
+                runs.append((f"{pi}{suffix}", scenario))
+                if pi == "tustin" and not half:
+                    runs.append(("tustin-cancelled", scenario))
+        jobs.append(
+            DecompositionJob(
+                f"{case.name}-{gain_set}", DecompositionKey(case.name, gain_set), gains, tuple(runs)
+            )
+        )
+    return tuple(jobs)
+
+
+def paper_level_jobs(
+    settings: ReproduceSettings, gains: Gains | None
+) -> tuple[DecompositionJob, ...]:
+    """The decompositions with the continuous sweep's paper-level gains (none if it has none).
+
+    They rerun the pair on each case one run at a time, as ``vlctrl run`` does,
+    with both PIs, and with the continuous PI at dt/2 too: the check that the
+    batched sweep's numbers hold, and that the continuous PI's are converged
+    in the step.
+    """
+    if gains is None:
+        return ()
+    return decomposition_jobs(settings, PAPER_LEVEL, gains, half_dt=("continuous",))
 
 
 def _recorded_jobs(settings: ReproduceSettings, period: float) -> tuple[RecordedJob, ...]:
@@ -177,7 +281,7 @@ def _recorded_jobs(settings: ReproduceSettings, period: float) -> tuple[Recorded
     def drift_job(controller: str, plane: str, gain_set: str, gains: Gains) -> RecordedJob:
         return RecordedJob(
             f"drift-{controller}-{gain_set}-{plane}",
-            RecordedKey(CaseKey(circle.name, plane, gain_set), controller),
+            RecordedKey(CaseKey(circle.name, plane, gain_set, "tustin"), controller),
             case_scenario(
                 circle,
                 plane,
@@ -185,6 +289,7 @@ def _recorded_jobs(settings: ReproduceSettings, period: float) -> tuple[Recorded
                 settings,
                 controller=controller,
                 gains=gains,
+                pi="tustin",
                 name=f"circle-{plane}-drift-{controller}-{gain_set}",
             ),
             drift_period=period,
@@ -197,37 +302,21 @@ def _recorded_jobs(settings: ReproduceSettings, period: float) -> tuple[Recorded
         drift_period = period if case is circle else None
         for gain_set in GAIN_SETS:
             for plane in PLANES:
-                scenario = case_scenario(case, plane, gain_set, settings)
+                scenario = case_scenario(case, plane, gain_set, settings, pi="tustin")
                 figures = plane == "horizontal" and settings.figures
                 jobs.append(
                     RecordedJob(
                         f"{plane}-{case.name}-{gain_set}",
-                        RecordedKey(CaseKey(case.name, plane, gain_set), scenario.controller.name),
+                        RecordedKey(
+                            CaseKey(case.name, plane, gain_set, "tustin"),
+                            scenario.controller.name,
+                        ),
                         scenario,
                         figure_folder=f"{case.name}-{gain_set}" if figures else None,
                         animation=settings.animation if plane == "horizontal" else False,
                         drift_period=drift_period,
                     )
                 )
-        tuned_run = case_scenario(case, "horizontal", "tuned", settings)
-        jobs.append(
-            RecordedJob(
-                f"half-dt-{case.name}",
-                RecordedKey(
-                    CaseKey(case.name, "horizontal", "tuned"),
-                    tuned_run.controller.name,
-                    half_dt=True,
-                ),
-                case_scenario(
-                    case,
-                    "horizontal",
-                    "tuned",
-                    settings,
-                    dt=tuned_run.sim.dt / 2,
-                    name=f"{case.name}-horizontal-tuned-half-dt",
-                ),
-            )
-        )
     # The same PI gains as virtual-link's, so that only the torque map differs.
     for plane, gain_set, gains in (
         ("horizontal", "paper", PAPER_GAINS),
@@ -245,11 +334,13 @@ def plan(settings: ReproduceSettings) -> ReproductionPlan:
         ConfigError: a case file, or a setting applied to it, is invalid.
     """
     arm_scenario = case_scenario(CASES[0], "horizontal", "paper", settings)
+    tuned = TUNED_GAINS["virtual-link"]
     return ReproductionPlan(
         settings=settings,
         cases=_case_runs(settings),
         sweep=_sweep_runs(settings),
         recorded=_recorded_jobs(settings, _circle_period(arm_scenario)),
+        decompositions=decomposition_jobs(settings, "tuned", tuned),
         arm_scenario=arm_scenario,
-        loop_gains=(("paper", PAPER_GAINS), ("tuned", TUNED_GAINS["virtual-link"])),
+        loop_gains=(("paper", PAPER_GAINS), ("tuned", tuned)),
     )

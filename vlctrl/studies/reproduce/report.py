@@ -16,10 +16,20 @@ from typing import Any
 import jinja2
 
 from vlctrl.scenario import paper
-from vlctrl.studies.reproduce.cases import CASES, GAIN_SETS, PLANES, CaseKey, SweepKey
+from vlctrl.studies.reproduce.cases import (
+    CASES,
+    GAIN_SETS,
+    PAPER_LEVEL,
+    PI_MODES,
+    PLANES,
+    CaseKey,
+    SweepKey,
+    case_by_name,
+)
 from vlctrl.studies.reproduce.plan import RecordedKey
 from vlctrl.studies.reproduce.reproduction import Reproduction
 from vlctrl.studies.reproduce.results import AXES, ratio
+from vlctrl.studies.tuning import TuningRule
 
 __all__ = [
     "DRIFT_ROWS",
@@ -42,8 +52,11 @@ TEMPLATE = "report.md.j2"
 
 
 def circle_run(plane: str, gain_set: str, controller: str = "virtual-link") -> RecordedKey:
-    """The recorded run of Case I (the circle) in ``plane`` with ``gain_set`` and ``controller``."""
-    return RecordedKey(CaseKey("circle", plane, gain_set), controller)
+    """The recorded run of Case I (the circle) in ``plane`` with ``gain_set`` and ``controller``.
+
+    The recorded runs are made with the digital PI (``tustin``).
+    """
+    return RecordedKey(CaseKey("circle", plane, gain_set, "tustin"), controller)
 
 
 # Section 6's rows: the circle's recorded runs by controller, plane and gain set.
@@ -128,7 +141,11 @@ def _environment() -> jinja2.Environment:
 
 
 def template_context(reproduction: Reproduction, out: Path) -> dict[str, Any]:
-    """What the template sees: the results as ``r``, ``out``, the paper, the axes and the keys."""
+    """What the template sees: the results as ``r``, ``out``, the paper, the axes and the keys.
+
+    Also ``torque_budget``, the tuning rule's peak-torque budget [N m]
+    (`vlctrl.studies.tuning.TuningRule`), which the report measures pairs against.
+    """
     return {
         "r": reproduction,
         "out": out,
@@ -136,13 +153,17 @@ def template_context(reproduction: Reproduction, out: Path) -> dict[str, Any]:
         "CASES": CASES,
         "PLANES": PLANES,
         "GAIN_SETS": GAIN_SETS,
+        "PI_MODES": PI_MODES,
+        "PAPER_LEVEL": PAPER_LEVEL,
         "AXES": AXES,
         "DRIFT_ROWS": DRIFT_ROWS,
         "CaseKey": CaseKey,
         "RecordedKey": RecordedKey,
         "SweepKey": SweepKey,
         "circle_run": circle_run,
+        "case_by_name": case_by_name,
         "ratio": ratio,
+        "torque_budget": TuningRule().torque_limit_nm,
         "nan": math.nan,
     }
 

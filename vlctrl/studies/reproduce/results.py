@@ -1,7 +1,11 @@
 """What the runs of a reproduction measured, as typed values: the table, the grid, recorded runs.
 
 - `CaseResult`: one run of the table (a record of ``reproduction.json``);
-- `SweepCell`, `Sweep`: the Kp x Ki grid (``sweep.json``);
+- `SweepCell`, `Sweep`: the Kp x Ki grid (``sweep.json``), per PI;
+- `PaperLevelGains` (`select_paper_level_gains`): the continuous sweep's pair of
+  lowest peak torque that meets the paper's stated errors on all three cases
+  (``reproduction.json``'s ``paper_level_gains``); `FrontierPoint`
+  (`Sweep.frontier`): per Kp, the smallest Ki that does;
 - `RecordedRun`, `DriftSummary`: a run whose recording was analysed (error
   mean, drift of the joints, figures).
 
@@ -11,14 +15,22 @@ reference minus actual tip, per axis (`XY`); None where nothing was measured.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from vlctrl.scenario.specs import Gains
 from vlctrl.studies.reproduce.analysis import DriftResult
-from vlctrl.studies.reproduce.cases import Case, CaseKey, SweepKey, case_by_name
+from vlctrl.studies.reproduce.cases import (
+    CASES,
+    PAPER_LEVEL,
+    Case,
+    CaseKey,
+    SweepKey,
+    case_by_name,
+)
 from vlctrl.studies.reproduce.plan import CaseRun, RecordedKey, SweepRun
 from vlctrl.studies.sweep import SweepResult
 
@@ -27,11 +39,15 @@ __all__ = [
     "XY",
     "CaseResult",
     "DriftSummary",
+    "FrontierPoint",
+    "PaperLevelGains",
     "RecordedRun",
     "Sweep",
     "SweepCell",
+    "SweepPair",
     "largest",
     "ratio",
+    "select_paper_level_gains",
 ]
 
 AXES = ("x", "y")
@@ -90,10 +106,10 @@ class XY:
 
 @dataclass(frozen=True)
 class CaseResult:
-    """One run of the table: a case in a plane with a gain set (a record of ``reproduction.json``).
+    """One run of the table: a case in a plane with a gain set and a PI (``reproduction.json``).
 
     Attributes:
-        key: Its case, plane and gain set.
+        key: Its case, plane, gain set and PI.
         case: The case.
         gains: The PI gains it ran with (Kp [N s/m], Ki [N/m]).
         max_abs_error_mm: Max |error| over the window [mm].
@@ -205,7 +221,7 @@ class SweepCell:
     """One point of the Kp x Ki grid (a record of ``sweep.json``).
 
     Attributes:
-        key: Its case and gains.
+        key: Its case, gains and PI.
         status: ``completed``, ``diverged``, ... or ``error``.
         max_abs_error_mm: Max |error| over the window [mm].
         rms_error_mm: RMS error over the window [mm].
@@ -268,10 +284,10 @@ class SweepCell:
 
 @dataclass(frozen=True)
 class Sweep:
-    """The Kp x Ki grid (empty when it was not run).
+    """The Kp x Ki grid, per case and PI (empty when it was not run).
 
     Attributes:
-        cells: Its points, case by case, Kp then Ki.
+        cells: Its points, PI by PI, case by case, Kp then Ki.
     """
 
     cells: tuple[SweepCell, ...] = ()
@@ -289,38 +305,247 @@ class Sweep:
         """The grid's Ki values, ascending [N/m]."""
         return sorted({cell.key.ki for cell in self.cells})
 
-    def for_case(self, case: str) -> tuple[SweepCell, ...]:
-        """The points run on ``case``."""
-        return tuple(cell for cell in self.cells if cell.key.case == case)
+    @property
+    def pis(self) -> list[str]:
+        """The PIs the grid was run with, in the order they were run."""
+        return list(dict.fromkeys(cell.key.pi for cell in self.cells))
+
+    def for_case(self, case: str, pi: str) -> tuple[SweepCell, ...]:
+        """The points run on ``case`` with ``pi``."""
+        return tuple(cell for cell in self.cells if cell.key.case == case and cell.key.pi == pi)
+
+    @functools.cached_property
+    def _by_key(self) -> dict[SweepKey, SweepCell]:
+        return {cell.key: cell for cell in self.cells}
 
     def cell(self, key: SweepKey) -> SweepCell | None:
         """The point ``key``, None if it was not run."""
-        for cell in self.cells:
-            if cell.key == key:
-                return cell
-        return None
+        return self._by_key.get(key)
 
-    def meeting_max(self, case: str) -> tuple[SweepCell, ...]:
+    def meeting_max(self, case: str, pi: str) -> tuple[SweepCell, ...]:
         """The points of ``case`` whose max |e| is within the stated error on both axes."""
-        return tuple(cell for cell in self.for_case(case) if cell.meets_stated_max)
+        return tuple(cell for cell in self.for_case(case, pi) if cell.meets_stated_max)
 
-    def meeting_rms(self, case: str) -> tuple[SweepCell, ...]:
+    def meeting_rms(self, case: str, pi: str) -> tuple[SweepCell, ...]:
         """The points of ``case`` whose RMS error is within the stated error on both axes."""
-        return tuple(cell for cell in self.for_case(case) if cell.meets_stated_rms)
+        return tuple(cell for cell in self.for_case(case, pi) if cell.meets_stated_rms)
 
-    def cheapest_meeting_max(self, case: str) -> SweepCell | None:
+    def cheapest_meeting_max(self, case: str, pi: str) -> SweepCell | None:
         """Of `meeting_max`, the one with the lowest peak torque."""
-        meeting = self.meeting_max(case)
+        meeting = self.meeting_max(case, pi)
         return min(meeting, key=lambda cell: cell.peak_torque_nm or 0.0) if meeting else None
 
-    def best(self, case: str) -> SweepCell | None:
+    def best(self, case: str, pi: str) -> SweepCell | None:
         """The completed point of ``case`` with the smallest max |e|."""
-        completed = [cell for cell in self.for_case(case) if cell.completed]
+        completed = [cell for cell in self.for_case(case, pi) if cell.completed]
         return min(completed, key=lambda cell: cell.largest_max_error_mm) if completed else None
+
+    def pair(self, kp: float, ki: float, pi: str) -> SweepPair:
+        """(Kp, Ki) with ``pi`` over the cases it was run on."""
+        found = ((case.name, self.cell(SweepKey(case.name, kp, ki, pi))) for case in CASES)
+        return SweepPair(kp, ki, pi, {name: cell for name, cell in found if cell is not None})
+
+    def pairs(self, pi: str) -> tuple[SweepPair, ...]:
+        """Every (Kp, Ki) of the grid with ``pi``, Kp then Ki ascending."""
+        return tuple(self.pair(kp, ki, pi) for kp in self.kps for ki in self.kis)
+
+    def pairs_meeting_all(self, pi: str) -> tuple[SweepPair, ...]:
+        """The pairs within the stated max errors on all three cases."""
+        return tuple(pair for pair in self.pairs(pi) if pair.meets_all)
+
+    def frontier(self, pi: str) -> tuple[FrontierPoint, ...]:
+        """Per Kp of the grid, the smallest Ki meeting the stated errors on all three cases."""
+        points = []
+        for kp in self.kps:
+            meeting = [self.pair(kp, ki, pi) for ki in self.kis]
+            first = next((pair for pair in meeting if pair.meets_all), None)
+            points.append(FrontierPoint(kp, first))
+        return tuple(points)
+
+    def best_within_torque(self, pi: str, budget_nm: float) -> SweepPair | None:
+        """Of the pairs completed on all three cases with peak torque <= ``budget_nm`` [N m],
+        the one with the smallest worst max |e| / stated error (None: no such pair)."""
+        within = [
+            pair
+            for pair in self.pairs(pi)
+            if pair.completed
+            and pair.peak_torque_nm is not None
+            and pair.peak_torque_nm <= budget_nm
+            and math.isfinite(pair.worst_stated_ratio)
+        ]
+        return min(within, key=lambda pair: pair.worst_stated_ratio) if within else None
 
     def to_json(self) -> list[dict[str, Any]]:
         """``sweep.json``."""
         return [cell.to_json() for cell in self.cells]
+
+
+@dataclass(frozen=True)
+class SweepPair:
+    """One (Kp, Ki) of the grid with one PI, over the three cases.
+
+    Attributes:
+        kp: Kp [N s/m].
+        ki: Ki [N/m].
+        pi: ``continuous`` or ``tustin``.
+        cells: Its points, by case name (the cases it was run on).
+    """
+
+    kp: float
+    ki: float
+    pi: str
+    cells: Mapping[str, SweepCell]
+
+    @property
+    def completed(self) -> bool:
+        """Whether it ran to the end on every case of Section V."""
+        return all(case.name in self.cells and self.cells[case.name].completed for case in CASES)
+
+    @property
+    def meets_all(self) -> bool:
+        """Whether its max |e| is within the stated error on both axes of every case."""
+        return all(
+            case.name in self.cells and self.cells[case.name].meets_stated_max for case in CASES
+        )
+
+    @property
+    def peak_torque_nm(self) -> float | None:
+        """The largest peak joint torque over its cases [N m] (None: none measured)."""
+        peaks = (cell.peak_torque_nm for cell in self.cells.values())
+        return max((p for p in peaks if p is not None), default=None)
+
+    def max_abs_error_mm(self, case: str) -> XY:
+        """Max |error| on ``case`` [mm] (None per axis: not run)."""
+        cell = self.cells.get(case)
+        return cell.max_abs_error_mm if cell is not None else XY(None, None)
+
+    def stated_ratios(self) -> dict[tuple[str, str], float]:
+        """Max |e| / stated error per (case, axis) [-] (NaN: not measured)."""
+        return {
+            (case.name, axis): ratio(
+                self.max_abs_error_mm(case.name)[axis], case.stated_error_mm[axis]
+            )
+            for case in CASES
+            for axis in AXES
+        }
+
+    @property
+    def worst_stated_ratio(self) -> float:
+        """The largest max |e| / stated error over the cases and axes [-] (NaN: not all run)."""
+        ratios = self.stated_ratios().values()
+        return math.nan if any(math.isnan(v) for v in ratios) else max(ratios)
+
+    @property
+    def binding(self) -> tuple[str, str] | None:
+        """The (case, axis) of `worst_stated_ratio` (None: not all run)."""
+        if math.isnan(self.worst_stated_ratio):
+            return None
+        ratios = self.stated_ratios()
+        return max(ratios, key=lambda key: ratios[key])
+
+
+@dataclass(frozen=True)
+class FrontierPoint:
+    """Where one Kp of the grid first meets the paper's stated errors on all three cases.
+
+    Attributes:
+        kp: Kp [N s/m].
+        pair: The pair with the smallest Ki of the grid that does (None: no Ki does).
+    """
+
+    kp: float
+    pair: SweepPair | None
+
+
+@dataclass(frozen=True)
+class PaperLevelGains:
+    """The lowest-torque pair of a sweep that meets the stated errors on all three cases.
+
+    ``reproduction.json``'s ``paper_level_gains``: the (Kp, Ki) of the
+    continuous sweep whose max |error| is at or below the paper's stated error
+    (Section V) on both axes of all three horizontal cases, with the lowest
+    peak torque (the largest peak joint torque over the three cases' runs,
+    start-up included); ties go to the lower Kp, then the lower Ki.
+
+    Attributes:
+        pi: The PI of the sweep it was picked from.
+        kp: Kp [N s/m] (None: no pair meets them).
+        ki: Ki [N/m] (None: no pair meets them).
+        peak_torque_nm: Its peak joint torque over the three cases [N m].
+        max_abs_error_mm: Each case's max |error| with it [mm], by case name.
+        reason: Why there is no pair (None when there is one).
+    """
+
+    pi: str
+    kp: float | None
+    ki: float | None
+    peak_torque_nm: float | None = None
+    max_abs_error_mm: Mapping[str, XY] = field(default_factory=dict)
+    reason: str | None = None
+
+    @property
+    def found(self) -> bool:
+        """Whether a pair meets the stated errors."""
+        return self.kp is not None and self.ki is not None
+
+    @property
+    def gains(self) -> Gains | None:
+        """The pair as gains named `PAPER_LEVEL` (None: no pair)."""
+        if self.kp is None or self.ki is None:
+            return None
+        return Gains(kp=self.kp, ki=self.ki, name=PAPER_LEVEL)
+
+    def to_json(self) -> dict[str, Any]:
+        """``{pi, kp, ki, peak_torque_nm, max_abs_error_mm: {case: {x, y}}}``, or a reason.
+
+        ``{pi, kp: null, ki: null, reason}`` when no pair meets the stated errors.
+        """
+        if not self.found:
+            return {"pi": self.pi, "kp": None, "ki": None, "reason": self.reason}
+        return {
+            "pi": self.pi,
+            "kp": self.kp,
+            "ki": self.ki,
+            "peak_torque_nm": self.peak_torque_nm,
+            "max_abs_error_mm": {
+                name: errors.to_json() for name, errors in self.max_abs_error_mm.items()
+            },
+        }
+
+
+def select_paper_level_gains(sweep: Sweep, pi: str = "continuous") -> PaperLevelGains:
+    """The pair of ``sweep``'s ``pi`` runs that `PaperLevelGains` describes (or why there is none).
+
+    Args:
+        sweep: The Kp x Ki grid.
+        pi: Which PI's runs to pick from (the paper's method: ``continuous``).
+    """
+    if not sweep.for_case(CASES[0].name, pi):
+        return PaperLevelGains(pi, None, None, reason=f"the sweep was not run with pi = {pi}")
+    meeting = sweep.pairs_meeting_all(pi)
+    if not meeting:
+        kps, kis = sweep.kps, sweep.kis
+        return PaperLevelGains(
+            pi,
+            None,
+            None,
+            reason=f"no (Kp, Ki) of the {pi} sweep (Kp {kps[0]:g} to {kps[-1]:g} N s/m, "
+            f"Ki {kis[0]:g} to {kis[-1]:g} N/m) has its max |error| at or below the stated "
+            "errors on all three horizontal cases",
+        )
+
+    def cost(pair: SweepPair) -> tuple[float, float, float]:
+        peak = pair.peak_torque_nm
+        return (math.inf if peak is None else peak, pair.kp, pair.ki)
+
+    best = min(meeting, key=cost)
+    return PaperLevelGains(
+        pi,
+        best.kp,
+        best.ki,
+        peak_torque_nm=best.peak_torque_nm,
+        max_abs_error_mm={case.name: best.max_abs_error_mm(case.name) for case in CASES},
+    )
 
 
 # ---------------------------------------------------------------------------

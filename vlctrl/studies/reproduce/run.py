@@ -1,25 +1,30 @@
 """Execute a `ReproductionPlan`: the runs, the recorded runs and the analysis, into typed results.
 
 - `run_table_and_sweep`: the table and the grid through `vlctrl.studies.sweep.run_many`;
-- `run_recorded_and_analysis`: the recorded runs in a process pool (one
-  process each: their recordings are analysed where they ran) and, in this
-  process meanwhile, `analyse`: the linearised loop, gravity and errata.
+- `run_recorded_and_analysis`: the recorded runs and the decompositions in a
+  process pool (one process each: their recordings are analysed where they
+  ran) and, in this process meanwhile, `analyse`: the linearised loop,
+  gravity and errata.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import NDArray
 
+from vlctrl.control.tip_pi import TipPIController
 from vlctrl.errors import VlctrlError
 from vlctrl.results.metrics import tip_error, window_mask
 from vlctrl.results.records import run_record
-from vlctrl.sim.runner import run_scenario
+from vlctrl.scenario.specs import Scenario
+from vlctrl.sim.batch import batch_key
+from vlctrl.sim.runner import prepare, run_prepared, run_scenario, score
 from vlctrl.studies.reproduce.analysis import (
     analyse_loop,
     drift,
@@ -36,8 +41,15 @@ from vlctrl.studies.reproduce.analysis_results import (
     LoopSummary,
     PredictedError,
 )
-from vlctrl.studies.reproduce.cases import CASES, CaseKey
-from vlctrl.studies.reproduce.plan import RecordedJob, ReproductionPlan
+from vlctrl.studies.reproduce.cases import CASES, PI_MODES, CaseKey
+from vlctrl.studies.reproduce.decomposition import (
+    HALF_DT_VARIANTS,
+    Decomposition,
+    VariantRun,
+    decompose,
+    start_up_cancelling_integral,
+)
+from vlctrl.studies.reproduce.plan import DecompositionJob, RecordedJob, ReproductionPlan
 from vlctrl.studies.reproduce.results import (
     XY,
     CaseResult,
@@ -46,17 +58,71 @@ from vlctrl.studies.reproduce.results import (
     Sweep,
     SweepCell,
 )
-from vlctrl.studies.sweep import run_many
+from vlctrl.studies.sweep import SweepResult, run_many, run_one
 
-__all__ = ["analyse", "run_recorded", "run_recorded_and_analysis", "run_table_and_sweep"]
+__all__ = [
+    "analyse",
+    "rerun_beside_stopped_continuous",
+    "run_decomposition",
+    "run_recorded",
+    "run_recorded_and_analysis",
+    "run_table_and_sweep",
+]
 
 Progress = Callable[[str], None]
 
 
+def _completed(result: SweepResult) -> bool:
+    return result.record is not None and result.record["status"] == "completed"
+
+
+def rerun_beside_stopped_continuous(
+    scenarios: Sequence[Scenario], results: list[SweepResult], workers: int
+) -> int:
+    """Rerun alone the continuous-PI runs batched beside one that stopped early; return how many.
+
+    A workaround, to go when `vlctrl.sim.batch` is fixed: in a compiled batch
+    of continuous-PI arms (MuJoCo's control callback), an arm that diverges
+    late in the run leaves the others' numbers off by up to ~0.2 % of
+    themselves (knot, Kp = 20, Ki = 1e6 batched beside Kp = 2000, Ki = 3e6:
+    max |e| y 2e-3 relative from its single run), where digital-PI batches and
+    single runs agree to rounding. Whichever arms shared a batch, every
+    completed continuous run of a batch key in which one did not complete is
+    rerun alone (`vlctrl.studies.sweep.run_one`, as ``vlctrl run`` runs it).
+    The default grid has no such run, so this costs nothing there.
+    """
+    groups: dict[tuple[object, ...], list[int]] = {}
+    for index, scenario in enumerate(scenarios):
+        if scenario.controller.pi == "continuous":
+            groups.setdefault(batch_key(scenario), []).append(index)
+    redo = [
+        index
+        for indices in groups.values()
+        if not all(_completed(results[i]) for i in indices)
+        for index in indices
+        if _completed(results[index])
+    ]
+    if not redo:
+        return 0
+    if workers > 1:
+        with ProcessPoolExecutor(max_workers=min(workers, len(redo))) as pool:
+            again = list(pool.map(run_one, [scenarios[i] for i in redo]))
+    else:
+        again = [run_one(scenarios[i]) for i in redo]
+    for index, result in zip(redo, again, strict=True):
+        results[index] = result
+    return len(redo)
+
+
 def run_table_and_sweep(
     plan: ReproductionPlan, progress: Progress | None = None
-) -> tuple[tuple[CaseResult, ...], Sweep]:
-    """Run the plan's table and grid, batched; a run that fails is recorded as failed."""
+) -> tuple[tuple[CaseResult, ...], Sweep, int]:
+    """Run the plan's table and grid, batched; a run that fails is recorded as failed.
+
+    Returns:
+        The table, the grid, and how many continuous runs were rerun alone
+        (`rerun_beside_stopped_continuous`).
+    """
     say = progress or (lambda _message: None)
     scenarios = plan.scenarios()
     total = len(scenarios)
@@ -69,12 +135,13 @@ def run_table_and_sweep(
     results = run_many(
         scenarios, executor=settings.executor, workers=settings.workers, progress=tick
     )
+    reruns = rerun_beside_stopped_continuous(scenarios, results, settings.resolved_workers())
     table = len(plan.cases)
     cases = tuple(CaseResult.from_sweep_result(run, results[i]) for i, run in enumerate(plan.cases))
     cells = tuple(
         SweepCell.from_sweep_result(run, results[table + i]) for i, run in enumerate(plan.sweep)
     )
-    return cases, Sweep(cells)
+    return cases, Sweep(cells), reruns
 
 
 def run_recorded(job: RecordedJob, figure_root: Path | None) -> RecordedRun:
@@ -139,6 +206,61 @@ def run_recorded(job: RecordedJob, figure_root: Path | None) -> RecordedRun:
     )
 
 
+def run_decomposition(job: DecompositionJob) -> Decomposition:
+    """Run ``job``'s runs one at a time and split the digital PI's error (picklable).
+
+    The ``tustin-cancelled`` run starts the PI's integral at -(dt/2) v_ref(0)
+    (`vlctrl.control.tip_pi.TipPIController.initial_integral`); the others run
+    their scenarios as ``vlctrl run`` does.
+    """
+    started = time.perf_counter()
+    base = job.scenario("tustin")
+    window = base.sim.resolved_window()
+    runs: dict[str, VariantRun] = {}
+    series: dict[str, NDArray[np.float64]] = {}
+    velocity: tuple[float, float] = (math.nan, math.nan)
+    try:
+        for variant, scenario in job.runs:
+            prepared = prepare(scenario)
+            controller = prepared.controller
+            if not isinstance(controller, TipPIController):
+                raise VlctrlError(f"{scenario.controller.name} has no tip-velocity PI")
+            vx, vy = (tidy_zero(v) for v in prepared.reference.velocity(0.0))
+            velocity = (vx, vy)
+            if variant == "tustin-cancelled":
+                controller.initial_integral = start_up_cancelling_integral(
+                    prepared.reference, scenario.sim.dt
+                )
+            recording = run_prepared(prepared)
+            metrics = score(prepared, recording)
+            error = tip_error(recording, scenario.arm.lengths, prepared.reference)
+            mask = window_mask(recording.t, metrics.window_s, recording.dt)
+            error_mm = error[mask] * 1e3
+            runs[variant] = VariantRun.from_run(metrics, scenario.sim.dt, error_mm)
+            if variant not in HALF_DT_VARIANTS:
+                series[variant] = error_mm
+    except VlctrlError as exc:
+        return Decomposition(
+            job.key, job.gains, base.sim.dt, window, velocity, runs, error=str(exc)
+        )
+    complete = all(runs[name].completed for name in series)
+    components = (
+        decompose(series["tustin"], series["tustin-cancelled"], series["continuous"])
+        if complete
+        else {}
+    )
+    return Decomposition(
+        key=job.key,
+        gains=job.gains,
+        dt_s=base.sim.dt,
+        window_s=window,
+        reference_velocity_m_s=velocity,
+        runs=runs,
+        components=components,
+        wall_time_s=time.perf_counter() - started,
+    )
+
+
 def analyse(plan: ReproductionPlan) -> AnalysisResult:
     """The linearised loop per gain set, its predicted errors, gravity and the errata."""
     arm = linearise_arm(plan.arm_scenario)
@@ -149,17 +271,17 @@ def analyse(plan: ReproductionPlan) -> AnalysisResult:
         scenario = plan.arm_scenario.with_gains(gains)
         loop = analyse_loop(scenario, arm)
         loops[gain_set] = LoopSummary.from_analysis(loop)
-        for case in CASES:
-            key = CaseKey(case.name, "horizontal", gain_set)
-            case_s = plan.case_run(key).scenario
-            found = predicted_error(
-                loop.discrete, reference_for(case_s), case_s.sim.resolved_window()
-            )
-            predicted.append(PredictedError.from_prediction(key, found))
+        for pi in PI_MODES:
+            model = loop.continuous if pi == "continuous" else loop.discrete
+            for case in CASES:
+                key = CaseKey(case.name, "horizontal", gain_set, pi)
+                case_s = plan.case_run(key).scenario
+                found = predicted_error(model, reference_for(case_s), case_s.sim.resolved_window())
+                predicted.append(PredictedError.from_prediction(key, found))
         gravity[gain_set] = GravitySummary.from_load(gravity_load(scenario))
     velocity0: dict[str, tuple[float, float]] = {}
     for case in CASES:
-        case_s = plan.case_run(CaseKey(case.name, "horizontal", "tuned")).scenario
+        case_s = plan.case_run(CaseKey(case.name, "horizontal", "tuned", "tustin")).scenario
         vx, vy = (tidy_zero(v) for v in reference_for(case_s).velocity(0.0))
         velocity0[case.name] = (vx, vy)
     return AnalysisResult(
@@ -174,28 +296,42 @@ def analyse(plan: ReproductionPlan) -> AnalysisResult:
 
 
 def run_recorded_and_analysis(
-    plan: ReproductionPlan, figure_root: Path | None, progress: Progress | None = None
-) -> tuple[tuple[RecordedRun, ...], AnalysisResult]:
-    """Run the recorded runs in a process pool and the analysis here, meanwhile.
+    plan: ReproductionPlan,
+    figure_root: Path | None,
+    progress: Progress | None = None,
+    *,
+    decompositions: Sequence[DecompositionJob] | None = None,
+) -> tuple[tuple[RecordedRun, ...], tuple[Decomposition, ...], AnalysisResult]:
+    """Run the decompositions and the recorded runs in a process pool, the analysis here meanwhile.
 
     Args:
         plan: What to run.
         figure_root: The ``figures/`` folder (None: no figures, whatever the plan says).
         progress: Called with a one-line message at each stage.
+        decompositions: The decompositions to run (default: the plan's); the
+            longest jobs (five runs each), so they start first.
     """
     say = progress or (lambda _message: None)
     jobs = plan.recorded
+    splits = tuple(plan.decompositions if decompositions is None else decompositions)
     workers = plan.settings.resolved_workers()
-    pool = ProcessPoolExecutor(max_workers=min(workers, len(jobs))) if workers > 1 else None
+    count = len(jobs) + len(splits)
+    pool = ProcessPoolExecutor(max_workers=min(workers, count)) if workers > 1 else None
     try:
-        futures = [pool.submit(run_recorded, job, figure_root) for job in jobs] if pool else []
+        split_futures: list[Future[Decomposition]] = []
+        futures: list[Future[RecordedRun]] = []
+        if pool is not None:
+            split_futures = [pool.submit(run_decomposition, job) for job in splits]
+            futures = [pool.submit(run_recorded, job, figure_root) for job in jobs]
         say("linearised loop, gravity and errata analysis")
         analysis = analyse(plan)
         if pool is not None:
+            split = tuple(future.result() for future in split_futures)
             recorded = tuple(future.result() for future in futures)
         else:
+            split = tuple(run_decomposition(job) for job in splits)
             recorded = tuple(run_recorded(job, figure_root) for job in jobs)
     finally:
         if pool is not None:
             pool.shutdown()
-    return recorded, analysis
+    return recorded, split, analysis

@@ -56,6 +56,18 @@ def test_quick_matrix_fills_every_three_link_cell(
         # a controller without Table III gains has an n/a row, never a made-up number
         if not GAIN_SPACES[controller].paper_applies:
             assert f"| {controller} | paper | n/a" in table
+    # the quick matrix meets the conditions on the 3-link circle, every controller
+    for controller in {r["controller"] for r in records}:
+        met = {
+            r["bench"]["condition"]
+            for r in records
+            if r["controller"] == controller
+            and r["trajectory"] == "circle"
+            and r["bench"]["arm"] == "3-paper"
+        }
+        assert {"nominal", "payload", "noise"} <= met, controller
+    for name in ("errors_by_condition.png", "error_vs_speed.png", "torque_vs_error.png"):
+        assert (out / name).stat().st_size > 0
     n_link = {r["controller"] for r in records if r["bench"]["arm"] == "5-tapered"}
     assert n_link | skipped >= set(controller_names())
     assert "matrix.toml" in stdout
@@ -91,7 +103,8 @@ def test_a_diverging_run_is_a_row_and_the_others_run(
     config = tmp_path / "bench.toml"
     config.write_text(
         'controllers = ["virtual-link"]\ntrajectories = ["circle"]\narms = ["3-paper"]\n'
-        'gain_sets = ["paper", "hot"]\n[gains.hot]\nkp = 1e6\nki = 0\n'
+        'gain_sets = ["paper", "hot"]\nconditions = ["nominal"]\nspeeds = [10]\n'
+        "[gains.hot]\nkp = 1e6\nki = 0\n"
     )
     out = tmp_path / "b"
     code, _, err = run_cli(capsys, "bench", "--config", str(config), *SHORT, "--out", str(out))
@@ -135,7 +148,7 @@ def test_an_earlier_bench_is_not_overwritten_without_force(
     config = tmp_path / "bench.toml"
     config.write_text(
         'controllers = ["jacobian-transpose"]\ntrajectories = ["knot"]\narms = ["3-paper"]\n'
-        'gain_sets = ["paper"]\n'
+        'gain_sets = ["paper"]\nconditions = ["nominal"]\nspeeds = [10]\n'
     )
     out = tmp_path / "b"
     args = ["bench", "--config", str(config), *SHORT, "--out", str(out)]

@@ -1,4 +1,7 @@
-"""``vlctrl bench``: the controllers x trajectories x arms x gain sets matrix, in DIR/results.md."""
+"""``vlctrl bench``: controllers x trajectories x arms x gain sets x conditions x speeds.
+
+The results go to DIR/results.md, with the figures beside them.
+"""
 
 from __future__ import annotations
 
@@ -8,14 +11,21 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from vlctrl.cli.scenario_args import add_condition_arguments, condition_overrides
 from vlctrl.errors import ConfigError
 from vlctrl.results.outputs import prepare_output_dir
-from vlctrl.studies.bench import full_matrix, load_matrix, plan, quick_matrix, run_bench
+from vlctrl.studies.bench import (
+    PRODUCTS,
+    full_matrix,
+    load_matrix,
+    plan,
+    quick_matrix,
+    run_bench,
+    with_command_line_condition,
+)
 from vlctrl.studies.sweep import EXECUTORS
 
 __all__ = ["register"]
-
-PRODUCTS = ("results.json", "results.md", "matrix.toml")
 
 
 def register(subparsers: Any) -> None:
@@ -24,15 +34,20 @@ def register(subparsers: Any) -> None:
         "bench",
         help="run the benchmark matrix and write DIR/results.md",
         description="Run every controller on every trajectory (circle, eight, knot), arm "
-        "(3-paper, 5/8-equal, 5/8-tapered) and gain set (paper, tuned) and write "
-        "DIR/results.json (one record per run), DIR/results.md (the tables) and "
-        "DIR/matrix.toml (the matrix, rerunnable with --config).",
+        "(3-paper, 5/8-equal, 5/8-tapered) and gain set (paper, tuned), and on the paper's "
+        "arm and circle under every condition (nominal, payload, noise, torque-limit, delay, "
+        "friction, push) and at speeds of 1-40 rad/s, and write DIR/results.json (one record "
+        "per run), DIR/results.md (the tables), the figures (errors_by_condition.png, "
+        "error_vs_speed.png, torque_vs_error.png), DIR/coriolis.json and DIR/matrix.toml "
+        "(the matrix, rerunnable with --config). A condition flag runs the whole matrix "
+        "under the condition the flags describe.",
     )
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
     parser.add_argument(
         "--quick",
         action="store_true",
-        help="the reduced matrix: 2 s runs, the 3-link arm plus 5-tapered on the circle",
+        help="the reduced matrix: 2 s runs, the 3-link arm plus 5-tapered on the circle; "
+        "nominal, payload and noise on the 3-link circle",
     )
     parser.add_argument(
         "--config",
@@ -40,7 +55,8 @@ def register(subparsers: Any) -> None:
         metavar="BENCH.toml",
         help="a bench config choosing a sub-matrix (keys: controllers, trajectories, arms, "
         "gain_sets, plane, duration, window, dt, n_link_trajectories, n_link_gain_sets, "
-        "[gains.NAME] kp/ki); it overrides the full (or --quick) matrix",
+        "conditions, speeds, sweep_arms, sweep_trajectories, crossed, seed, [gains.NAME] "
+        "kp/ki, [condition.NAME] condition keys); it overrides the full (or --quick) matrix",
     )
     parser.add_argument("--duration", type=float, metavar="S", help="run length in s")
     parser.add_argument(
@@ -55,6 +71,7 @@ def register(subparsers: Any) -> None:
     parser.add_argument(
         "--force", action="store_true", help="overwrite the outputs of an earlier bench in DIR"
     )
+    add_condition_arguments(parser)
     parser.set_defaults(handler=handle)
 
 
@@ -96,6 +113,25 @@ def _command(args: argparse.Namespace) -> str:
         words += ["--executor", args.executor]
     if args.workers is not None:
         words += ["--workers", str(args.workers)]
+    for flag in (
+        "payload",
+        "noise_q",
+        "noise_qd",
+        "seed",
+        "torque_limit",
+        "delay",
+        "friction",
+        "push",
+        "speed",
+    ):
+        value = getattr(args, flag)
+        if value is not None:
+            words += [
+                f"--{flag.replace('_', '-')}",
+                f"{value:g}" if isinstance(value, float) else str(value),
+            ]
+    if args.push_window is not None:
+        words += ["--push-window", *(f"{w:g}" for w in args.push_window)]
     return " ".join(shlex.quote(w) for w in words)
 
 
@@ -112,6 +148,9 @@ def handle(args: argparse.Namespace) -> int:
         from vlctrl.studies.bench import matrix_from_mapping
 
         matrix = matrix_from_mapping(overrides, matrix, source="command line")
+    conditions = condition_overrides(args)
+    if conditions:
+        matrix = with_command_line_condition(matrix, conditions)
     if args.workers is not None and args.workers < 1:
         raise ConfigError(f"--workers must be at least 1, got {args.workers}")
     bench_plan = plan(matrix)
@@ -136,5 +175,6 @@ def handle(args: argparse.Namespace) -> int:
         + (f", {diverged} diverged or failed" if diverged else "")
         + (f", {skipped} cells not applicable or not run" if skipped else "")
     )
-    print(f"  wrote {out}/: {', '.join(PRODUCTS)}")
+    written = [name for name in PRODUCTS if (out / name).is_file()]
+    print(f"  wrote {out}/: {', '.join(written)}")
     return 0

@@ -1,7 +1,7 @@
-"""The benchmark matrix: controllers x trajectories x arms x gain sets, run and tabulated.
+"""The benchmark matrix: controllers x trajectories x arms x gain sets x conditions x speeds.
 
-`BenchMatrix` says what to run (the full matrix, `QUICK`, or a sub-matrix read
-from a TOML bench config by `matrix_from_mapping`); `plan` turns it into
+`BenchMatrix` says what to run (`full_matrix`, `quick_matrix`, or a sub-matrix
+read from a TOML bench config by `matrix_from_mapping`); `plan` turns it into
 scenarios, and names the cells that do not apply (the paper's gains for a
 controller without the paper's tip PI, mink when it is not installed);
 `run_bench` runs the scenarios through `vlctrl.studies.sweep.run_many`, one
@@ -20,6 +20,15 @@ links. Every arm starts with the paper's total bend spread over its joints
 (`vlctrl.config.default_initial_angles`), and every reference of the matrix
 stays inside every arm's reach (checked by `vlctrl.sim.runner.prepare` for each
 run, and by tests/test_bench.py).
+
+The conditions (`CONDITIONS`: nominal, payload, noise, torque-limit, delay,
+friction, push, and any ``[condition.NAME]`` table of a config) are what the
+runs meet beyond the nominal arm (`vlctrl.scenario.specs.Conditions`), the
+speeds the references' base angular rate [rad/s]. The tuned gain sets are
+those of the nominal tuning rule, used unchanged under every condition and at
+every speed. The summaries of results.md and the figures read the records
+through `vlctrl.studies.bench_tables`; the Coriolis share against speed comes
+from `vlctrl.studies.coriolis`.
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: reproduce test lint bench clean
+.PHONY: reproduce test lint bench mutation clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -27,5 +27,19 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python bench/perf.py
 
+## make mutation: the mutation check of the core (docs/mutation.md), about 2 h on 2 shared
+## cores; never part of `make test`. MUTATION_EVERY=K runs every K-th mutmut mutant (1: all),
+## KERNEL_EVERY=K every K-th cosmic-ray mutant of the numba kernels (each costs a compile).
+MUTATION_EVERY ?= 4
+KERNEL_EVERY ?= 8
+mutation: $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[dev,mutation]'
+	rm -rf mutants
+	$(BIN)/python tools/mutation_sample.py $(MUTATION_EVERY) > mutants.txt
+	NUMBA_CACHE_DIR=$(CURDIR)/mutants/.numba-cache nice -n 10 $(BIN)/mutmut run --max-children 2 $$(cat mutants.txt)
+	$(BIN)/mutmut results
+	nice -n 10 $(BIN)/python tools/mutation_cr.py --every $(KERNEL_EVERY) kernels
+	nice -n 10 $(BIN)/python tools/mutation_cr.py trajectories
+
 clean:
-	rm -rf $(VENV) results runs
+	rm -rf $(VENV) results runs mutants mutants.txt

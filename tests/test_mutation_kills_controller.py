@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+from helpers import short_scenario
 
 from vlctrl.arm.kinematics import tip_jacobian
 from vlctrl.control.null_space import Posture
@@ -26,10 +27,12 @@ from vlctrl.controller import (
     fold_links,
     reduce_chain,
     virtual_angle_jacobian,
+    virtual_jacobian,
     virtual_link_torques,
 )
 from vlctrl.errors import ConfigError
 from vlctrl.references.trajectories import make_trajectory
+from vlctrl.sim.runner import prepare
 
 LENGTHS = np.array([0.05, 0.04, 0.03])
 Q = np.array([0.3, -0.5, 0.8])
@@ -210,3 +213,47 @@ def test_the_continuous_pi_runs_on_the_loops_integral() -> None:
     law.set_continuous_state(z)
     z[0] = 9.0  # set_continuous_state copies
     np.testing.assert_array_equal(law._integral, [1e-3, -1e-3])
+
+
+def test_single_precision_input_is_computed_in_double() -> None:
+    # the maths casts its inputs to float64; float32 arithmetic would be off by ~1e-8
+    q32, lengths32 = Q.astype(np.float32), LENGTHS.astype(np.float32)
+    q64, lengths64 = q32.astype(np.float64), lengths32.astype(np.float64)
+    folded = fold_links(lengths64, q32)
+    np.testing.assert_allclose(folded, fold_links(lengths64, q64), rtol=1e-15)
+    arm32, arm64 = reduce_chain(lengths32, q64, 2), reduce_chain(lengths64, q64, 2)
+    assert arm32.lengths == pytest.approx(arm64.lengths, rel=1e-15)
+    assert arm32.angles == pytest.approx(arm64.angles, rel=1e-15)
+    torque_map = VirtualLinkMap(lengths64, 2)
+    for key, value in torque_map.diagnostics(q32).items():
+        np.testing.assert_allclose(value, torque_map.diagnostics(q64)[key], rtol=1e-15)
+
+
+def test_the_maps_matrix_broadcasts_over_two_batch_axes() -> None:
+    rng = np.random.default_rng(3)
+    q = rng.uniform(-1, 1, (2, 3, 3))
+    matrix = VirtualLinkMap(LENGTHS, 1).matrix(q)
+    assert matrix.shape == (2, 3, 3, 2)
+    np.testing.assert_allclose(matrix[1, 2], VirtualLinkMap(LENGTHS, 1).matrix(q[1, 2]))
+
+
+def test_the_virtual_jacobian_is_computed_in_double() -> None:
+    lengths32 = np.array([0.05, 0.03], dtype=np.float32)
+    angles = np.array([0.4, -0.9])
+    np.testing.assert_allclose(
+        virtual_jacobian(lengths32, angles),
+        virtual_jacobian(lengths32.astype(np.float64), angles),
+        rtol=1e-15,
+    )
+
+
+def test_the_map_splits_after_the_first_link_by_default() -> None:
+    assert VirtualLinkMap(LENGTHS).split == 1
+
+
+def test_the_registered_controller_names_itself() -> None:
+    prepared = prepare(short_scenario())
+    assert prepared.controller.name == "virtual-link"
+    bad = {"options": {"gain": 3}}
+    with pytest.raises(ConfigError, match=r"^controller virtual-link: unknown option 'gain'"):
+        prepare(short_scenario(controller=bad))

@@ -133,6 +133,7 @@ def test_a_run_that_did_not_stop_keeps_its_window() -> None:
 def test_an_empty_window_or_run_is_nan() -> None:
     accumulator = MetricsAccumulator([(5.0, 6.0)], links=2, dt=1.0)
     empty = accumulator.metrics(0, steps_planned=0)
+    assert (empty.status, empty.reason, empty.wall_time_s) == ("completed", "", 0.0)
     assert all(math.isnan(v) for v in empty.peak_torque_nm + empty.rms_torque_nm)
     assert all(math.isnan(v) for v in empty.max_abs_error_mm.values())
     t = np.arange(3.0)
@@ -177,6 +178,27 @@ def test_error_span_reaches_back_before_a_push() -> None:
 
 
 DT_PUSH = 0.25  # s
+
+
+def test_the_push_spans_end_exactly_a_tenth_of_a_step_out() -> None:
+    # Each span of a push is closed at both ends, widened by 0.1 dt: a sample exactly there counts.
+    dt, start, end = 0.1, 2.0, 2.5
+    accumulator = MetricsAccumulator([(0.0, 9.0)], 1, dt, [(start, end)])
+    edge = start - 0.5 - 0.1 * dt  # PRE_PUSH_S before the push, less the slack
+    assert accumulator.error_span(np.array([edge])).tolist() == [True]
+    slack = 0.1 * dt
+    t = np.array([start - 0.5 - slack, start - slack, end + slack])
+    error = np.zeros((1, 3, 2))
+    error[0, :, 0] = [1e-3, 7e-3, 5e-3]  # before the push; at its start; at its end
+    accumulator.add(t, error, np.zeros((1, 3, 1)), [3])
+    push = accumulator.metrics(0, steps_planned=3).push
+    assert push is not None
+    assert push.baseline_error_mm == pytest.approx(1.0)
+    assert push.peak_error_mm == pytest.approx(7.0)
+    late = MetricsAccumulator([(0.0, 9.0)], 1, dt, [(start, end)])
+    late.add(t[2:], error[:, 2:], np.zeros((1, 1, 1)), [1])
+    assert late.push_metrics(0, 9.0) is not None
+    assert late.push_metrics(0, 9.0).peak_error_mm == pytest.approx(5.0)  # type: ignore[union-attr]
 
 
 def push_case(before: list[float], after: list[float], start: float = 0.0) -> PushMetrics:
@@ -277,7 +299,9 @@ def test_a_run_that_raised_is_an_error_record() -> None:
     metrics = Metrics.from_record(None, "no such file")
     assert (metrics.status, metrics.reason, metrics.diverged) == ("error", "no such file", False)
     assert metrics.samples_in_window == 0 and metrics.wall_time_s == 0.0
-    assert math.isnan(metrics.max_abs_error_mm["x"]) and math.isnan(metrics.rms_error_mm["y"])
+    for axes in (metrics.max_abs_error_mm, metrics.rms_error_mm):
+        assert set(axes) == {"x", "y"} and all(math.isnan(v) for v in axes.values())
+    assert len(metrics.peak_torque_nm) == len(metrics.rms_torque_nm) == 1
     assert math.isnan(metrics.peak_torque_nm[0]) and math.isnan(metrics.rms_torque_nm[0])
     assert all(math.isnan(v) for v in metrics.window_s) and metrics.push is None
     assert Metrics.from_record(None).reason == ""

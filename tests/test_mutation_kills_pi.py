@@ -51,3 +51,21 @@ def test_tip_pi_for_builds_the_pi_the_spec_names(kind: str, cls: type) -> None:
     pi = tip_pi_for(spec, 0.01)
     assert isinstance(pi, cls)
     assert (pi.kp, pi.ki, pi.dt) == (4.0, 6.0, 0.01)
+
+
+def test_an_unnormalised_discrete_tf_gives_the_same_gains(monkeypatch: pytest.MonkeyPatch) -> None:
+    # python-control returns z - 1 with a unit leading coefficient; the read-off must not rely on it
+    import control
+
+    c2d = control.c2d
+
+    def scaled(*args: object, **kwargs: object) -> control.TransferFunction:
+        discrete = c2d(*args, **kwargs)
+        num, den = discrete.num[0][0], discrete.den[0][0]
+        return control.tf(3.0 * num, 3.0 * den, discrete.dt)
+
+    expected = DiscretePI.from_gains(2.0, 8.0, 0.25)
+    monkeypatch.setattr(control, "c2d", scaled)
+    pi = DiscretePI.from_gains(2.0, 8.0, 0.25)
+    assert pi.direct == pytest.approx(expected.direct, rel=1e-12)
+    assert pi.integral_gain == pytest.approx(expected.integral_gain, rel=1e-12)

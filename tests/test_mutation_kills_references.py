@@ -130,6 +130,8 @@ def test_a_csv_with_velocities_says_so(tmp_path: Path) -> None:
         ("t,x,y\n0,0,0\n1,0\n2,0,0\n3,0,0\n", "data row 2: expected 3 values, got 2"),
         ("0,0,0\n1,0,0\n1.5,0,0\n1.2,0,0\n2,0,0\n", "not increasing at data row 4"),
         ("t,x,y\n\n , ,\n", "needs at least 4 rows, has 0"),
+        ("0\n1\n2\n3\n", "columns must be t,x,y or t,x,y,vx,vy, got t$"),
+        ("t,0,0\n0,0,0\n1,0,0\n2,0,0\n3,0,0\n", "got t,0,0"),
     ],
 )
 def test_more_bad_csv_files(tmp_path: Path, content: str, message: str) -> None:

@@ -14,7 +14,8 @@ numbers +-1), so that the two tools together cover each line once.
 ``--every K`` runs every K-th pending mutant (by job order after filtering, deterministic)
 and records the others as skipped. Writes DIR/TARGET.toml, DIR/TARGET.sqlite and prints a
 report per target: killed / total, timeouts, and each survivor with its line and operator.
-Run it in a clean tree: cosmic-ray edits the file in place and restores it after each mutant.
+Run it in a clean tree, after mutmut and with nothing else testing the tree: cosmic-ray edits
+the file in place and restores it after each mutant (`git checkout` the file if it is stopped).
 """
 
 from __future__ import annotations
@@ -68,7 +69,7 @@ TARGETS = {
     "trajectories": Target(
         "vlctrl/references/trajectories.py",
         "TRAJECTORIES.register",
-        "tests/test_trajectories.py",
+        "tests/test_trajectories.py tests/test_mutation_kills_references.py",
         300.0,
     ),
 }

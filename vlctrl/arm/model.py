@@ -47,10 +47,12 @@ def models_dir() -> Path:
 
 @lru_cache(maxsize=1)
 def _template() -> jinja2.Template:
+    # Autoescape: every value lands in an XML attribute or comment, and a scenario name with
+    # a quote in it must stay a name (it could otherwise add options to the model).
     env = jinja2.Environment(
         loader=jinja2.FileSystemLoader(models_dir()),
         undefined=jinja2.StrictUndefined,
-        autoescape=False,
+        autoescape=True,
         keep_trailing_newline=True,
     )
     return env.get_template("planar_n.xml.j2")
@@ -81,8 +83,9 @@ def compile_mjcf(xml: str) -> mujoco.MjModel:
     try:
         return mujoco.MjModel.from_xml_string(xml)
     except ValueError as exc:
-        first_line = str(exc).strip().splitlines()[0] if str(exc).strip() else "unknown error"
-        raise ModelError(f"MuJoCo cannot compile the model: {first_line}") from None
+        # MuJoCo's message spans lines (the cause is often on the second): keep all, on one.
+        message = " ".join(line.strip() for line in str(exc).splitlines() if line.strip())
+        raise ModelError(f"MuJoCo cannot compile the model: {message or 'unknown error'}") from None
 
 
 def build_model(arm: ArmParams, sim: SimParams | None = None) -> mujoco.MjModel:

@@ -30,6 +30,10 @@ def handle(args: argparse.Namespace) -> int:
     """Read the log and print the report; a truncated file prints what was read, then fails."""
     log = read_log(args.file)
     print(format_report(log))
+    if log.damaged:
+        raise LogReadError(
+            f"{args.file} is damaged ({log.problem}): read {log.messages} messages, shown above"
+        )
     if log.truncated:
         span = log.span_ns
         end = f" up to t = {span[1] * 1e-9:.4f} s" if span else ""

@@ -8,6 +8,7 @@ from typing import Any
 from vlctrl.arm.model import compile_mjcf, render_mjcf
 from vlctrl.cli.scenario_args import add_arm_arguments
 from vlctrl.scenario.loading import scenario_from_mapping
+from vlctrl.scenario.specs import positive
 
 __all__ = ["register"]
 
@@ -43,14 +44,13 @@ def handle(args: argparse.Namespace) -> int:
         arm["lengths"] = _number_list(args.lengths, "--lengths")
     if args.masses is not None:
         arm["masses"] = _number_list(args.masses, "--masses")
-    sim = {
-        key: value
-        for key, value in (("dt", args.dt), ("integrator", args.integrator))
-        if value is not None
-    }
-    scenario = scenario_from_mapping(
-        {"arm": arm, "sim": {**sim, "window": [0.0]}}, source="command line"
-    )
+    sim: dict[str, Any] = {"window": [0.0]}
+    if args.integrator is not None:
+        sim["integrator"] = args.integrator
+    if args.dt is not None:
+        # --dt is MuJoCo's timestep; `model` runs nothing, so the duration is one step.
+        sim["dt"] = sim["duration"] = positive(args.dt, "--dt")
+    scenario = scenario_from_mapping({"arm": arm, "sim": sim}, source="command line")
     mjcf = render_mjcf(scenario.arm, scenario.sim)
     compile_mjcf(mjcf)
     print(mjcf, end="")

@@ -12,8 +12,15 @@ import math
 from pathlib import Path
 from typing import Any
 
+from vlctrl.control.registry import controller_names
 from vlctrl.errors import ConfigError
-from vlctrl.scenario.loading import load_scenario_file, merge_mappings, scenario_from_mapping
+from vlctrl.scenario.gains import named_gains
+from vlctrl.scenario.loading import (
+    absolute_path,
+    load_scenario_file,
+    merge_mappings,
+    scenario_from_mapping,
+)
 from vlctrl.scenario.specs import PLANES, Scenario
 
 __all__ = ["add_arm_arguments", "add_scenario_arguments", "scenario_from_args"]
@@ -139,14 +146,21 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     trajectory: dict[str, Any] = {}
     if args.trajectory is not None:
         if args.trajectory.lower().endswith(".csv") or Path(args.trajectory).is_file():
-            trajectory = {"name": "csv", "params": {"path": args.trajectory}}
+            if not Path(args.trajectory).exists():  # said as the user wrote it
+                raise ConfigError(f"trajectory file {args.trajectory} does not exist")
+            # Stored absolute, so the run's scenario.toml reruns from any directory.
+            trajectory = {"name": "csv", "params": {"path": absolute_path(args.trajectory)}}
         else:
             trajectory = {"name": args.trajectory}
     for item in args.param:
         key, sep, value = item.partition("=")
-        if not sep or not key:
+        if not sep or not key.strip():
             raise ConfigError(f"--param expects KEY=VALUE, got {item!r}")
-        trajectory.setdefault("params", {})[key.strip()] = _param_value(value.strip())
+        key = key.strip()
+        if key == "path" and value.strip():
+            trajectory.setdefault("params", {})[key] = absolute_path(value.strip())
+        else:
+            trajectory.setdefault("params", {})[key] = _param_value(value.strip())
     controller: dict[str, Any] = {}
     for key in ("controller", "reduction", "split"):
         value = getattr(args, key)
@@ -156,6 +170,8 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
         controller["gains"] = args.gains
     if args.kp is not None or args.ki is not None:
         controller["gains"] = {k: v for k, v in (("kp", args.kp), ("ki", args.ki)) if v is not None}
+        if args.gains is not None:
+            controller["gain_set"] = args.gains  # the set the other gain comes from
     sim: dict[str, Any] = {}
     for key in ("duration", "dt", "substeps", "integrator", "window"):
         value = getattr(args, key)
@@ -175,19 +191,55 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     return out
 
 
+def _table(mapping: Any, key: str) -> dict[str, Any]:
+    value = mapping.get(key) if isinstance(mapping, dict) else None
+    return value if isinstance(value, dict) else {}
+
+
+def _fill_gains_from_their_set(base: dict[str, Any], overrides: dict[str, Any]) -> None:
+    """--kp or --ki alone keeps the other gain of the named set in force (--gains or the file's).
+
+    ``--gains tuned --kp 100`` runs Kp = 100 with the tuned Ki, and a file's
+    ``gains = "tuned"`` with ``--kp 100`` likewise; an unknown set name is refused.
+    """
+    controller = overrides.get("controller", {})
+    gains = controller.get("gains")
+    set_name = controller.pop("gain_set", None)
+    if not isinstance(gains, dict):
+        return
+    file_gains = _table(base, "controller").get("gains")
+    if set_name is None and isinstance(file_gains, str):
+        set_name = file_gains
+    if set_name is None:
+        return  # merged over the file's table of gains, or the controller's default set
+    name = controller.get("name", _table(base, "controller").get("name", "virtual-link"))
+    if isinstance(name, str) and name in controller_names():
+        named = named_gains(set_name, name)
+        controller["gains"] = {"kp": named.kp, "ki": named.ki, **gains}
+    if isinstance(file_gains, str):
+        # the file's named set is replaced (not merged) by the table built here
+        base["controller"] = {k: v for k, v in base["controller"].items() if k != "gains"}
+
+
+def _default_name(merged: dict[str, Any]) -> str:
+    """``TRAJECTORY-CONTROLLER``, a CSV trajectory by its file's stem."""
+    trajectory = _table(merged, "trajectory")
+    name = trajectory.get("name", "circle")
+    if name == "csv":
+        path = _table(trajectory, "params").get("path")
+        name = Path(path).stem if isinstance(path, str) and path else "csv"
+    return f"{name}-{_table(merged, 'controller').get('name', 'virtual-link')}"
+
+
 def scenario_from_args(args: argparse.Namespace) -> Scenario:
     """The validated scenario the file (if any) and the flags describe together."""
     base: dict[str, Any] = load_scenario_file(args.scenario) if args.scenario else {}
     overrides = _overrides(args)
-    # A named gain set in the file is replaced, not merged, by --kp/--ki.
-    if "gains" in overrides.get("controller", {}) and isinstance(
-        base.get("controller", {}).get("gains"), str
-    ):
-        base["controller"] = {k: v for k, v in base["controller"].items() if k != "gains"}
+    _fill_gains_from_their_set(base, overrides)
     # --links without --lengths repeats a single file length rather than clashing with a list.
     if "links" in overrides.get("arm", {}) and "lengths" not in overrides.get("arm", {}):
         for key in ("lengths", "masses", "initial_angles"):
-            value = base.get("arm", {}).get(key)
+            value = _table(base, "arm").get(key)
             if isinstance(value, list) and len(value) != overrides["arm"]["links"]:
                 raise ConfigError(
                     f"--links {overrides['arm']['links']} contradicts the "
@@ -195,9 +247,6 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
                 )
     merged = merge_mappings(base, overrides)
     if "name" not in merged:
-        trajectory = merged.get("trajectory", {}).get("name", "circle")
-        if trajectory == "csv":
-            trajectory = Path(str(merged["trajectory"]["params"].get("path", "csv"))).stem
-        merged["name"] = f"{trajectory}-{merged.get('controller', {}).get('name', 'virtual-link')}"
+        merged["name"] = _default_name(merged)
     source = str(args.scenario) if args.scenario else "command line"
     return scenario_from_mapping(merged, source=source)

@@ -91,6 +91,14 @@ class SinusoidTrajectory(Trajectory):
     ) -> None:
         self.name = name
         self.offset = np.asarray(offset, dtype=float)
+        for term in (*x_terms, *y_terms):
+            rate = abs(term.amplitude) * abs(term.omega)
+            if not all(math.isfinite(v) for v in (term.amplitude, term.omega, term.phase, rate)):
+                shown = ", ".join(f"{k} = {v!r}" for k, v in params.items())
+                raise ConfigError(
+                    f"{name}: these parameters give a term beyond a float's range "
+                    f"(amplitude {term.amplitude:g} m at {term.omega:g} rad/s): {shown}"
+                )
         self._terms = (x_terms, y_terms)
         self._params = dict(params)
         # Packed per axis for vectorised evaluation: (axis, term) arrays.
@@ -269,13 +277,13 @@ def eight(params: Mapping[str, Any], start: FloatArray) -> Trajectory:
         x_terms = (
             Sinusoid(a, wx, 0.0),
             Sinusoid(a * wx, wx, math.pi / 2),
-            Sinusoid(-a * wx**2, wx, 0.0),
+            Sinusoid(-a * wx * wx, wx, 0.0),
         )
         # y_b + y_b' + y_b'' with y_b = A cos(wy t): A cos - A wy sin - A wy^2 cos
         y_terms = (
             Sinusoid(a, wy, math.pi / 2),
             Sinusoid(-a * wy, wy, 0.0),
-            Sinusoid(-a * wy**2, wy, math.pi / 2),
+            Sinusoid(-a * wy * wy, wy, math.pi / 2),
         )
     else:
         raise ConfigError(f"eight: form must be 'base' or 'printed', got {form!r}")
@@ -324,36 +332,72 @@ def from_csv(params: Mapping[str, Any], start: FloatArray) -> Trajectory:
     p = _resolve(params, {"path": "", "origin": "absolute"}, "csv")
     if p["origin"] not in ("absolute", "initial-tip"):
         raise ConfigError(f"csv: origin must be 'absolute' or 'initial-tip', got {p['origin']!r}")
-    path = Path(str(p["path"]))
+    if not isinstance(p["path"], str) or not p["path"]:
+        raise ConfigError(
+            "the csv trajectory needs a file: --trajectory FILE.csv, or path = 'FILE.csv' in "
+            f"[trajectory.params] (got {p['path']!r})"
+        )
+    path = Path(p["path"])
     t, xy, vxy = _read_csv(path)
     return CsvTrajectory(path, t, xy, vxy, p["origin"], start)
 
 
+# A path file of a million rows is about 50 MB; anything much larger is not one.
+MAX_CSV_BYTES = 256 << 20
+_COLUMNS = ["t", "x", "y", "vx", "vy"]
+
+
 def _read_csv(path: Path) -> tuple[FloatArray, FloatArray, FloatArray | None]:
-    if not str(path) or not path.is_file():
+    if path.is_dir():
+        raise ConfigError(f"trajectory file {path} is a directory, not a CSV file")
+    if not path.exists():
         raise ConfigError(f"trajectory file {path} does not exist")
+    if not path.is_file():
+        raise ConfigError(f"trajectory file {path} is not a regular file")
     try:
-        with path.open(newline="", encoding="utf-8") as handle:
-            rows = [row for row in csv.reader(handle) if row and any(c.strip() for c in row)]
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"cannot read trajectory file {path}: {exc}") from None
+        with path.open("rb") as stream:
+            payload = stream.read(MAX_CSV_BYTES + 1)
+    except OSError as exc:
+        raise ConfigError(f"cannot read trajectory file {path}: {exc.strerror or exc}") from None
+    if len(payload) > MAX_CSV_BYTES:
+        raise ConfigError(f"trajectory file {path} is larger than {MAX_CSV_BYTES >> 20} MiB")
+    try:
+        content = payload.decode("utf-8-sig")  # a byte-order mark, as spreadsheets write, is fine
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"trajectory file {path} is not UTF-8 text (byte 0x{payload[exc.start]:02x} at "
+            f"offset {exc.start})"
+        ) from None
+    try:
+        rows = [
+            row for row in csv.reader(content.splitlines()) if row and any(c.strip() for c in row)
+        ]
+    except csv.Error as exc:
+        raise ConfigError(f"trajectory file {path} is not CSV: {exc}") from None
     if not rows:
         raise ConfigError(f"trajectory file {path} is empty")
     header = [c.strip().lower() for c in rows[0]]
     try:
         float(header[0])
-        columns = ["t", "x", "y", "vx", "vy"][: len(header)]
     except ValueError:
         columns = header
         rows = rows[1:]
-    if (
-        columns[:3] != ["t", "x", "y"]
-        or len(columns) not in (3, 5)
-        or (len(columns) == 5 and columns[3:] != ["vx", "vy"])
-    ):
-        raise ConfigError(
-            f"trajectory file {path}: columns must be t,x,y or t,x,y,vx,vy, got {','.join(columns)}"
-        )
+        if (
+            columns[:3] != ["t", "x", "y"]
+            or len(columns) not in (3, 5)
+            or (len(columns) == 5 and columns[3:] != ["vx", "vy"])
+        ):
+            raise ConfigError(
+                f"trajectory file {path}: columns must be t,x,y or t,x,y,vx,vy, got "
+                f"{','.join(columns)}"
+            ) from None
+    else:
+        if len(header) not in (3, 5):
+            raise ConfigError(
+                f"trajectory file {path} has {len(header)} columns and no header; expected 3 "
+                "(t,x,y) or 5 (t,x,y,vx,vy)"
+            )
+        columns = _COLUMNS[: len(header)]
     values = np.empty((len(rows), len(columns)))
     for i, row in enumerate(rows):
         if len(row) != len(columns):
@@ -396,18 +440,52 @@ def check_reachable(trajectory: Trajectory, lengths: ArrayLike, duration: float,
             f"but the run lasts {duration:g} s"
         )
     inner, outer = reach(lengths)
-    times = np.linspace(0.0, duration, round(duration / dt) + 1)
-    radius = np.linalg.norm(trajectory.position(times), axis=-1)
-    excess = np.maximum(radius - outer, inner - radius)
-    worst = int(np.argmax(excess))
-    if excess[worst] > 0:
-        first = int(np.argmax(excess > 0))
-        x, y = trajectory.position(times[first])
-        side = "beyond the" if radius[first] > outer else "inside the inner"
-        limit = outer if radius[first] > outer else inner
+    steps = round(duration / dt)
+    first_out: tuple[float, float] | None = None  # (time, radius) where it first leaves
+    worst = (0.0, -math.inf)  # (time, excess)
+    # In blocks of steps, so that a long run is checked in bounded memory.
+    for begin in range(0, steps + 1, _REACH_BLOCK):
+        k = np.arange(begin, min(steps + 1, begin + _REACH_BLOCK))
+        # As np.linspace(0, duration, steps + 1) would give them, the last exactly `duration`.
+        times = k * (duration / steps) if steps else np.zeros(1)
+        if steps and k[-1] == steps:
+            times[-1] = duration
+        with np.errstate(all="ignore"):  # an overflow is reported below, in one line
+            position = np.asarray(trajectory.position(times), dtype=float)
+        bad = ~np.all(np.isfinite(position), axis=-1)
+        if bad.any():
+            raise ConfigError(
+                f"the {trajectory.name} reference is not a finite number at "
+                f"t = {times[int(np.argmax(bad))]:.4f} s (check its parameters: "
+                f"{_describe_parameters(trajectory)})"
+            )
+        radius = np.linalg.norm(position, axis=-1)
+        excess = np.maximum(radius - outer, inner - radius)
+        block_worst = int(np.argmax(excess))
+        if excess[block_worst] > worst[1]:
+            worst = (float(times[block_worst]), float(excess[block_worst]))
+        if first_out is None and np.any(excess > 0):
+            at = int(np.argmax(excess > 0))
+            first_out = (float(times[at]), float(radius[at]))
+    if first_out is not None:
+        first_time, first_radius = first_out
+        x, y = trajectory.position(first_time)
+        side = "beyond the" if first_radius > outer else "inside the inner"
+        limit = outer if first_radius > outer else inner
         raise UnreachableReferenceError(
-            f"the {trajectory.name} reference leaves the arm's reach at t = {times[first]:.4f} s: "
-            f"({x:.4f}, {y:.4f}) m is {radius[first]:.4f} m from the base, "
-            f"{abs(radius[first] - limit):.4f} m {side} {limit:.4f} m reach "
-            f"(worst {excess[worst]:.4f} m out at t = {times[worst]:.4f} s)"
+            f"the {trajectory.name} reference leaves the arm's reach at t = {first_time:.4f} s: "
+            f"({x:.4f}, {y:.4f}) m is {first_radius:.4f} m from the base, "
+            f"{abs(first_radius - limit):.4f} m {side} {limit:.4f} m reach "
+            f"(worst {worst[1]:.4f} m out at t = {worst[0]:.4f} s)"
         )
+
+
+_REACH_BLOCK = 1 << 20  # reference samples per block of the reach check
+
+
+def _describe_parameters(trajectory: Trajectory) -> str:
+    try:
+        parameters = trajectory.parameters()
+    except Exception:  # a description for a message, never a second failure
+        return "?"
+    return ", ".join(f"{k} = {v!r}" for k, v in parameters.items() if k != "offset")

@@ -100,9 +100,13 @@ class RunLog:
         attachments: ``(name, media type, size in bytes)`` of each attachment.
         tip: The /tip channel as arrays (empty if there is none).
         scenario: The run's scenario from the ``scenario`` record, or None.
-        truncated: The file ends before its footer.
+        truncated: The file ends before its footer (cut short).
         problem: Why reading stopped early (empty if it did not).
         scenario_problem: Why the scenario record could not be read, if it could not.
+        damaged: The file is whole (it ends with its footer) but a record in it does
+            not read back: a corrupt chunk or message; ``problem`` says which.
+        foreign_tip: /tip messages that are not vlctrl's ``TipState`` (another
+            program's channel of that name): counted, not used for the metrics.
     """
 
     path: Path
@@ -114,6 +118,8 @@ class RunLog:
     truncated: bool = False
     problem: str = ""
     scenario_problem: str = ""
+    damaged: bool = False
+    foreign_tip: int = 0
 
     @property
     def messages(self) -> int:
@@ -171,6 +177,8 @@ class _Collector:
         self.metadata: dict[str, dict[str, str]] = {}
         self.attachments: list[tuple[str, str, int]] = []
         self.tip_rows: list[tuple[float, int, float, float, float, float]] = []
+        self.foreign_tip = 0  # /tip messages that are not a vlctrl TipState
+        self.undecodable = 0  # messages whose bytes are not JSON
 
     def channel(self, channel: Channel, schema_name: str) -> None:
         if channel.id not in self.channels:
@@ -184,11 +192,21 @@ class _Collector:
         self.starts[cid] = min(self.starts.get(cid, message.log_time), message.log_time)
         self.ends[cid] = max(self.ends.get(cid, message.log_time), message.log_time)
 
-    def tip(self, log_time: int, tip: dict[str, Any]) -> None:
-        ref, act = tip["reference"]["position"], tip["actual"]["position"]
-        self.tip_rows.append(
-            (log_time * 1e-9, int(tip["step"]), ref["x"], ref["y"], act["x"], act["y"])
-        )
+    def tip(self, log_time: int, data: bytes) -> None:
+        """One /tip message, if it is a vlctrl TipState; counted as foreign otherwise."""
+        try:
+            tip = json.loads(data)
+        except (ValueError, RecursionError):
+            self.undecodable += 1
+            return
+        try:
+            ref, act = tip["reference"]["position"], tip["actual"]["position"]
+            step = int(tip["step"])
+            xy = (float(ref["x"]), float(ref["y"]), float(act["x"]), float(act["y"]))
+        except (KeyError, TypeError, ValueError, OverflowError):
+            self.foreign_tip += 1
+            return
+        self.tip_rows.append((log_time * 1e-9, step, *xy))
 
     def tip_series(self) -> TipSeries:
         rows = np.array(self.tip_rows, dtype=float).reshape(-1, 6)
@@ -216,7 +234,7 @@ class _Collector:
 
 def _read_indexed(stream: IO[bytes], found: _Collector) -> None:
     """Read a complete file through its summary (raises if the footer or summary is bad)."""
-    reader = make_reader(stream, decoder_factories=[JsonDecoderFactory()])
+    reader = make_reader(stream, validate_crcs=True)
     summary = reader.get_summary()
     if summary is None:
         raise LogReadError("the file has no summary section")
@@ -227,9 +245,9 @@ def _read_indexed(stream: IO[bytes], found: _Collector) -> None:
     if others:
         for _schema, _channel, message in reader.iter_messages(others, log_time_order=False):
             found.message(message)
-    for _schema, _channel, message, decoded in reader.iter_decoded_messages(topics=["/tip"]):
+    for _schema, _channel, message in reader.iter_messages(topics=["/tip"]):
         found.message(message)
-        found.tip(message.log_time, decoded)
+        found.tip(message.log_time, message.data)
     for record in reader.iter_metadata():
         found.metadata[record.name] = dict(record.metadata)
     for attachment in reader.iter_attachments():
@@ -238,26 +256,21 @@ def _read_indexed(stream: IO[bytes], found: _Collector) -> None:
 
 def _read_stream(stream: IO[bytes], found: _Collector) -> str:
     """Read records in file order as far as they go; return why it stopped ('' at the footer)."""
-    factory = JsonDecoderFactory()
     schemas: dict[int, Schema] = {}
-    decoders: dict[int, Callable[[bytes], Any] | None] = {}
+    tip_channels: set[int] = set()
     try:
-        for record in StreamReader(stream, record_size_limit=1 << 30).records:
+        for record in StreamReader(stream, record_size_limit=1 << 30, validate_crcs=True).records:
             if isinstance(record, Schema):
                 schemas[record.id] = record
             elif isinstance(record, Channel):
                 schema = schemas.get(record.schema_id)
                 found.channel(record, schema.name if schema else "")
-                decoders[record.id] = (
-                    factory.decoder_for(record.message_encoding, schema)
-                    if record.topic == "/tip"
-                    else None
-                )
+                if record.topic == "/tip" and record.message_encoding == "json":
+                    tip_channels.add(record.id)
             elif isinstance(record, Message):
                 found.message(record)
-                decode = decoders.get(record.channel_id)
-                if decode is not None:
-                    found.tip(record.log_time, decode(record.data))
+                if record.channel_id in tip_channels:
+                    found.tip(record.log_time, record.data)
             elif isinstance(record, Metadata):
                 found.metadata[record.name] = dict(record.metadata)
             elif isinstance(record, Attachment):
@@ -275,6 +288,16 @@ def _describe(exc: Exception) -> str:
     if name == "EndOfFile" or not text:
         return "the file ends in the middle of a record"
     return f"{name}: {text.splitlines()[0]}"
+
+
+def _ends_with_magic(stream: IO[bytes]) -> bool:
+    """Whether the file ends with the MCAP magic, as a whole file does (after its footer)."""
+    stream.seek(0, 2)
+    size = stream.tell()
+    if size < 2 * len(MCAP_MAGIC):
+        return False
+    stream.seek(size - len(MCAP_MAGIC))
+    return stream.read(len(MCAP_MAGIC)) == MCAP_MAGIC
 
 
 def _open(path: Path) -> IO[bytes]:
@@ -311,14 +334,20 @@ def read_log(path: str | Path) -> RunLog:
     path = Path(path)
     with _open(path) as stream:
         found = _Collector()
-        truncated, problem = False, ""
+        problem = ""
         try:
             _read_indexed(stream, found)
-        except Exception:  # no valid footer or summary: fall back to reading what is there
+        except Exception:  # no valid footer, summary or chunk: read what is there, in order
             stream.seek(0)
             found = _Collector()
             problem = _read_stream(stream, found)
-            truncated = bool(problem)
+        whole = _ends_with_magic(stream)
+    # A file that ends with its footer but does not read through was damaged, not cut short.
+    damaged = bool(problem) and whole
+    truncated = bool(problem) and not whole
+    if not problem and found.undecodable:
+        damaged = True
+        problem = f"{found.undecodable} /tip messages are not JSON"
     scenario, scenario_problem = _scenario(found.metadata)
     return RunLog(
         path=path,
@@ -330,6 +359,8 @@ def read_log(path: str | Path) -> RunLog:
         truncated=truncated,
         problem=problem,
         scenario_problem=scenario_problem,
+        damaged=damaged,
+        foreign_tip=found.foreign_tip,
     )
 
 
@@ -338,13 +369,28 @@ def _scenario(metadata: dict[str, dict[str, str]]) -> tuple[Scenario | None, str
     if record is None or "json" not in record:
         return None, "" if record is None else "the scenario record has no 'json' key"
     try:
-        return scenario_from_mapping(json.loads(record["json"]), source="log scenario"), ""
-    except (ValueError, ConfigError) as exc:
-        return None, f"the scenario record does not read back: {exc}"
+        data = json.loads(record["json"])
+    except (ValueError, RecursionError) as exc:
+        return None, f"the scenario record is not JSON: {str(exc).splitlines()[0][:200]}"
+    try:
+        return scenario_from_mapping(data, source="log scenario"), ""
+    except ConfigError as exc:
+        return None, f"the scenario record does not read back: {str(exc)[:500]}"
+    except RecursionError:
+        return None, "the scenario record does not read back: it is nested too deeply"
 
 
 # ---------------------------------------------------------------------------
 # Report
+
+
+def _number(text: str | None, spec: str) -> str:
+    """A metadata value that should be a number, formatted; as written (quoted) if it is not."""
+    try:
+        value = float(text) if text is not None else math.nan
+    except ValueError:
+        return repr(text)
+    return format(value, spec)
 
 
 def _seconds(ns: int | None) -> str:
@@ -359,6 +405,8 @@ def format_report(log: RunLog) -> str:
         lines[0] += f", t = {span[0] * 1e-9:.4f} to {span[1] * 1e-9:.4f} s (simulation time)"
     if log.truncated:
         lines.append(f"  TRUNCATED: {log.problem}; what follows is what could be read")
+    if log.damaged:
+        lines.append(f"  DAMAGED: {log.problem}; what follows is what could be read")
     status = log.metadata.get("status")
     if status is not None:
         text = f"  run status: {status.get('status', '?')}"
@@ -366,7 +414,7 @@ def format_report(log: RunLog) -> str:
             text += f" ({status['reason']})"
         text += (
             f"; {status.get('steps_completed', '?')} of {status.get('steps_planned', '?')} "
-            f"steps, run end t = {float(status.get('end_time_s', 'nan')):.4f} s"
+            f"steps, run end t = {_number(status.get('end_time_s'), '.4f')} s"
         )
         lines.append(text)
     elif not log.truncated:
@@ -379,7 +427,7 @@ def format_report(log: RunLog) -> str:
     log_info = log.metadata.get("log")
     if log_info:
         lines.append(
-            f"  log rate {float(log_info.get('rate_hz', 'nan')):g} Hz (every "
+            f"  log rate {_number(log_info.get('rate_hz'), 'g')} Hz (every "
             f"{log_info.get('stride_steps', '?')} control steps of {log_info.get('dt_s', '?')} s)"
         )
     lines.append("channels:")
@@ -400,7 +448,13 @@ def format_report(log: RunLog) -> str:
 def _scenario_lines(log: RunLog) -> list[str]:
     s = log.scenario
     if s is None:
-        return [f"scenario: {log.scenario_problem or 'none recorded'}"]
+        lines = [f"scenario: {log.scenario_problem or 'none recorded'}"]
+        if log.foreign_tip:
+            lines.append(
+                f"  /tip: {log.foreign_tip} messages that are not vlctrl's TipState "
+                "(another program's channel?)"
+            )
+        return lines
     from vlctrl.results.records import describe_scenario
     from vlctrl.scenario.loading import scenario_to_mapping
 
@@ -418,6 +472,11 @@ def _metric_lines(log: RunLog) -> list[str]:
         return ["tip error: no scenario, so no metric window"]
     if "/tip" not in log.channels:
         return ["tip error: the log has no /tip channel"]
+    if log.foreign_tip:
+        return [
+            f"tip error: {log.foreign_tip} messages on /tip are not vlctrl's TipState "
+            "(another program's channel?): not used"
+        ]
     start, end = metrics.window_s
     head = f"tip error from /tip over [{start:g}, {end:g}] s ({metrics.samples_in_window} samples)"
     if not metrics.samples_in_window:

@@ -13,6 +13,7 @@ This module sits above the registries: it imports them, never the reverse.
 
 from __future__ import annotations
 
+import os
 import tomllib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, fields
@@ -23,7 +24,7 @@ from vlctrl.control.registry import controller_names
 from vlctrl.errors import ConfigError
 from vlctrl.references.trajectories import trajectory_names
 from vlctrl.scenario import paper
-from vlctrl.scenario.gains import named_gains, paper_gains_apply
+from vlctrl.scenario.gains import GAIN_SET_NAMES, named_gains, paper_gains_apply
 from vlctrl.scenario.specs import (
     ArmParams,
     ControllerSpec,
@@ -31,14 +32,19 @@ from vlctrl.scenario.specs import (
     Scenario,
     SimParams,
     TrajectorySpec,
+    check_length,
+    check_links,
+    check_mass,
     finite,
     non_negative,
-    positive,
 )
 
 __all__ = [
+    "MAX_TOML_BYTES",
+    "absolute_path",
     "default_gain_set",
     "load_scenario_file",
+    "load_toml_file",
     "merge_mappings",
     "scenario_from_mapping",
     "scenario_to_mapping",
@@ -58,21 +64,73 @@ def merge_mappings(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict
     return merged
 
 
-def load_scenario_file(path: str | Path) -> dict[str, Any]:
-    """Read a TOML scenario file into a mapping (validated later by `scenario_from_mapping`)."""
+# A scenario or bench config is a few lines of TOML; anything this large is not one.
+MAX_TOML_BYTES = 1 << 20
+
+
+def load_toml_file(path: str | Path, *, what: str = "scenario file") -> dict[str, Any]:
+    """Read a TOML file into a mapping; ConfigError (calling it ``what``) if it cannot be read.
+
+    Only a regular file of at most `MAX_TOML_BYTES` of UTF-8 text is read: a
+    device, a pipe or a folder is refused before anything is read from it.
+    """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"scenario file {path} does not exist") from None
+        if not path.exists():
+            raise ConfigError(f"{what} {path} does not exist")
+        if path.is_dir():
+            raise ConfigError(f"{what} {path} is a directory, not a TOML file")
+        if not path.is_file():
+            raise ConfigError(f"{what} {path} is not a regular file")
+        with path.open("rb") as stream:
+            payload = stream.read(MAX_TOML_BYTES + 1)
     except OSError as exc:
-        raise ConfigError(f"cannot read scenario file {path}: {exc.strerror}") from None
+        raise ConfigError(f"cannot read {what} {path}: {exc.strerror or exc}") from None
+    if len(payload) > MAX_TOML_BYTES:
+        raise ConfigError(
+            f"{what} {path} is larger than {MAX_TOML_BYTES >> 20} MiB: not a {what} vlctrl reads"
+        )
     try:
-        data = tomllib.loads(text)
+        text = payload.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"{what} {path} is not UTF-8 text (byte 0x{payload[exc.start]:02x} at offset "
+            f"{exc.start}); TOML files are UTF-8"
+        ) from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"scenario file {path} is not valid TOML: {exc}") from None
+        raise ConfigError(f"{what} {path} is not valid TOML: {exc}") from None
+
+
+def load_scenario_file(path: str | Path) -> dict[str, Any]:
+    """Read a TOML scenario file into a mapping (validated later by `scenario_from_mapping`).
+
+    The name defaults to the file's stem, and a relative CSV ``path`` in
+    ``[trajectory.params]`` is taken relative to the file's folder (and stored
+    absolute), so a scenario reads the same whatever the working directory.
+    """
+    path = Path(path)
+    data = load_toml_file(path, what="scenario file")
     data.setdefault("name", path.stem)
+    trajectory = data.get("trajectory")
+    if isinstance(trajectory, dict) and isinstance(trajectory.get("params"), dict):
+        params = trajectory["params"]
+        if isinstance(params.get("path"), str) and params["path"]:
+            params["path"] = absolute_path(params["path"], base=path.parent)
     return data
+
+
+def absolute_path(value: str, *, base: str | Path | None = None) -> str:
+    """``value`` as an absolute path, a relative one taken from ``base`` (default: the cwd).
+
+    The path is made absolute without resolving symbolic links, so it names
+    the file the user named.
+    """
+    candidate = Path(value).expanduser()
+    if not candidate.is_absolute():
+        candidate = Path(base if base is not None else Path.cwd()) / candidate
+    return os.path.normpath(os.path.abspath(candidate))
 
 
 _SECTIONS = {"arm", "trajectory", "controller", "sim", "name"}
@@ -166,16 +224,15 @@ def _arm_from(data: Mapping[str, Any], where: str) -> ArmParams:
     links = data.get("links", len(lengths) if listed else 3)
     if isinstance(links, bool) or not isinstance(links, int):
         raise ConfigError(f"{where} links must be an integer, got {links!r}")
-    if links < 2:
-        raise ConfigError(f"{where} links must be at least 2, got {links}")
+    check_links(links, f"{where} links")
     if listed and len(lengths) != links:
         raise ConfigError(
             f"{where} lengths has {len(lengths)} values but the arm has {links} links"
         )
     values: dict[str, Any] = {
-        "lengths": _per_link(lengths, links, f"{where} lengths", positive),
+        "lengths": _per_link(lengths, links, f"{where} lengths", check_length),
         "masses": _per_link(
-            data.get("masses", paper.LINK_MASS), links, f"{where} masses", positive
+            data.get("masses", paper.LINK_MASS), links, f"{where} masses", check_mass
         ),
     }
     if data.get("initial_angles") is not None:
@@ -198,11 +255,22 @@ def _gains_from(data: Any, controller: str, where: str) -> Gains:
     default = named_gains(default_gain_set(controller), controller)
     kp = non_negative(data.get("kp", default.kp), f"{where} gains.kp")
     ki = non_negative(data.get("ki", default.ki), f"{where} gains.ki")
-    same = kp == default.kp and ki == default.ki
-    name = data.get("name", default.name if same else "custom")
+    name = data.get("name", _set_name(kp, ki, controller))
     if not isinstance(name, str):
         raise ConfigError(f"{where} gains.name must be a string, got {name!r}")
     return _built(lambda: Gains(kp=kp, ki=ki, name=name), where)
+
+
+def _set_name(kp: float, ki: float, controller: str) -> str:
+    """The name of the built-in gain set these gains are (default set first), or "custom"."""
+    for set_name in (default_gain_set(controller), *GAIN_SET_NAMES):
+        try:
+            named = named_gains(set_name, controller)
+        except ConfigError:  # no such set for this controller
+            continue
+        if (kp, ki) == (named.kp, named.ki):
+            return named.name
+    return "custom"
 
 
 def _controller_from(data: Mapping[str, Any], where: str) -> ControllerSpec:

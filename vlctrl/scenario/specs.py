@@ -14,6 +14,7 @@ equal to one read back from its TOML.
 from __future__ import annotations
 
 import math
+import unicodedata
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -23,6 +24,10 @@ from vlctrl.scenario import paper
 
 __all__ = [
     "INTEGRATORS",
+    "LIMITS",
+    "MAX_LINKS",
+    "MAX_STEPS",
+    "MAX_SUBSTEPS",
     "PLANES",
     "REDUCTIONS",
     "ArmParams",
@@ -31,16 +36,43 @@ __all__ = [
     "Scenario",
     "SimParams",
     "TrajectorySpec",
+    "at_most",
+    "check_length",
+    "check_links",
+    "check_mass",
     "default_initial_angles",
     "finite",
+    "format_bytes",
     "is_finite_number",
     "non_negative",
+    "plain_value",
     "positive",
+    "recording_bytes",
+    "text",
 ]
 
 PLANES = ("horizontal", "vertical")
 INTEGRATORS = ("euler", "implicitfast", "implicit", "rk4")
 REDUCTIONS = ("real-virtual", "virtual-virtual")
+
+# Upper bounds of the arm's physical quantities. They lie far outside any arm vlctrl models
+# and only refuse values whose derived quantities (a link's inertia m L^2 / 12, the reach,
+# MuJoCo's model) would overflow a float or mean nothing: [m], [kg], [kg m^2], [N m s/rad],
+# [m/s^2].
+LIMITS = {
+    "lengths": 1e3,
+    "masses": 1e6,
+    "joint_inertia": 1e6,
+    "joint_damping": 1e6,
+    "gravity": 1e4,
+}
+# The most control steps one run takes: its recording (time, q, qd, tau per step) is held in
+# memory, 8 bytes a number, e.g. 0.8 GB for 1e7 steps of the 3-link arm.
+MAX_STEPS = 100_000_000
+# Each link is an MJCF body nested inside the one before, and MuJoCo's XML reader (tinyxml2)
+# nests at most 500 elements.
+MAX_LINKS = 490
+MAX_SUBSTEPS = 1_000_000  # MuJoCo steps per control step
 
 
 def is_finite_number(value: Any) -> bool:
@@ -73,6 +105,28 @@ def non_negative(value: Any, what: str) -> float:
     return number
 
 
+def at_most(check: Any, limit: float, unit: str) -> Any:
+    """``check`` (e.g. `positive`) that also refuses values above ``limit`` [``unit``]."""
+
+    def bounded(value: Any, what: str) -> float:
+        number = check(value, what)
+        if number > limit:
+            raise ConfigError(f"{what} must be at most {limit:g} {unit}, got {value!r}")
+        return number
+
+    return bounded
+
+
+def check_length(value: Any, what: str) -> float:
+    """A link length [m]: positive, finite and at most ``LIMITS["lengths"]``."""
+    return at_most(positive, LIMITS["lengths"], "m")(value, what)
+
+
+def check_mass(value: Any, what: str) -> float:
+    """A link mass [kg]: positive, finite and at most ``LIMITS["masses"]``."""
+    return at_most(positive, LIMITS["masses"], "kg")(value, what)
+
+
 def finite(value: Any, what: str) -> float:
     """``value`` as a float; ConfigError unless it is a finite number."""
     number = _number(value, what)
@@ -93,14 +147,76 @@ def _one_of(value: Any, choices: Sequence[str], what: str) -> str:
     return value
 
 
+def text(value: Any, what: str) -> str:
+    """``value`` if it is a string that TOML, JSON, XML and the terminal all carry unchanged.
+
+    Refused: control characters (a newline, an escape sequence), lone surrogates
+    (from undecodable command-line bytes, which no UTF-8 file can hold) and the
+    non-characters U+FFFE, U+FFFF.
+    """
+    if not isinstance(value, str):
+        raise ConfigError(f"{what} must be a string, got {value!r}")
+    for ch in value:
+        if unicodedata.category(ch) in ("Cc", "Cs") or ch in "\ufffe\uffff":
+            raise ConfigError(
+                f"{what} must be printable text, got {value!r} (it holds U+{ord(ch):04X})"
+            )
+    return value
+
+
 def _name(value: Any, what: str) -> str:
     if not isinstance(value, str) or not value.strip():
         raise ConfigError(f"{what} must be a non-empty string, got {value!r}")
-    return value
+    return text(value, what)
+
+
+def plain_value(value: Any, what: str) -> Any:
+    """``value`` if it is a plain TOML and JSON value: text, a finite number, a boolean,
+    or a list or table of those (a TOML date, NaN or infinity cannot be written to both)."""
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, int | float):
+        return finite(value, what) if isinstance(value, float) else value
+    if isinstance(value, str):
+        return text(value, what)
+    if isinstance(value, Mapping):
+        return {
+            text(key, f"{what} key"): plain_value(item, f"{what}.{key}")
+            for key, item in value.items()
+        }
+    if isinstance(value, list | tuple):
+        return [plain_value(item, f"{what}[{i}]") for i, item in enumerate(value)]
+    raise ConfigError(f"{what} must be text, a number, a boolean or a list, got {value!r}")
+
+
+def recording_bytes(steps: float, links: int) -> float:
+    """Memory a run's recording takes [bytes]: time, q, qd and tau per step, 8 bytes each."""
+    return steps * 8.0 * (1 + 3 * links)
+
+
+def format_bytes(size: float) -> str:
+    """``size`` [bytes] as e.g. ``"728 TiB"``."""
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if size < 1024 or unit == "PiB":
+            return f"{size:.3g} {unit}"
+        size /= 1024
+    raise AssertionError("unreachable")
 
 
 def _set(spec: object, name: str, value: Any) -> None:
     object.__setattr__(spec, name, value)  # normalising a frozen dataclass in __post_init__
+
+
+def check_links(links: int, what: str = "links") -> int:
+    """``links`` if the arm can have that many (2 to `MAX_LINKS`)."""
+    if links < 2:
+        raise ConfigError(f"{what} must be at least 2, got {links}")
+    if links > MAX_LINKS:
+        raise ConfigError(
+            f"{what} must be at most {MAX_LINKS}, got {links} (each link is an MJCF body "
+            "nested inside the one before, and MuJoCo's XML reader nests at most 500 elements)"
+        )
+    return links
 
 
 def default_initial_angles(links: int) -> tuple[float, ...]:
@@ -139,23 +255,24 @@ class ArmParams:
     initial_angles: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
-        lengths = _floats(self.lengths, "lengths", positive)
-        links = len(lengths)
-        if links < 2:
-            raise ConfigError(f"links must be at least 2, got {links}")
+        lengths = _floats(self.lengths, "lengths", check_length)
+        links = check_links(len(lengths))
         _set(self, "lengths", lengths)
         for key, check, default in (
-            ("masses", positive, (paper.LINK_MASS,) * links),
+            ("masses", check_mass, (paper.LINK_MASS,) * links),
             ("initial_angles", finite, default_initial_angles(links)),
         ):
             values = _floats(getattr(self, key), key, check) or default
             if len(values) != links:
                 raise ConfigError(f"{key} has {len(values)} values but the arm has {links} links")
             _set(self, key, values)
-        _set(self, "joint_inertia", positive(self.joint_inertia, "joint_inertia"))
-        _set(self, "joint_damping", non_negative(self.joint_damping, "joint_damping"))
+        for key, check, unit in (
+            ("joint_inertia", positive, "kg m^2"),
+            ("joint_damping", non_negative, "N m s/rad"),
+            ("gravity", non_negative, "m/s^2"),
+        ):
+            _set(self, key, at_most(check, LIMITS[key], unit)(getattr(self, key), key))
         _set(self, "plane", _one_of(self.plane, PLANES, "plane"))
-        _set(self, "gravity", non_negative(self.gravity, "gravity"))
 
     @property
     def links(self) -> int:
@@ -233,7 +350,7 @@ class ControllerSpec:
                 raise ConfigError(f"split must be 1 for the real-virtual reduction, got {split}")
         if not isinstance(self.options, Mapping):
             raise ConfigError(f"options must be a table, got {self.options!r}")
-        _set(self, "options", dict(self.options))
+        _set(self, "options", plain_value(self.options, "options"))
 
     def resolved_split(self, links: int) -> int:
         """The split actually used for an arm of ``links`` links."""
@@ -262,7 +379,7 @@ class TrajectorySpec:
         _name(self.name, "trajectory name")
         if not isinstance(self.params, Mapping):
             raise ConfigError(f"params must be a table, got {self.params!r}")
-        _set(self, "params", dict(self.params))
+        _set(self, "params", plain_value(self.params, "params"))
 
 
 @dataclass(frozen=True)
@@ -307,6 +424,16 @@ class SimParams:
         substeps = self.substeps
         if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
             raise ConfigError(f"substeps must be a positive integer, got {substeps!r}")
+        if substeps > MAX_SUBSTEPS:
+            raise ConfigError(f"substeps must be at most {MAX_SUBSTEPS:g}, got {substeps!r}")
+        steps = duration / dt
+        if not steps <= MAX_STEPS:
+            raise ConfigError(
+                f"duration {duration:g} s at dt {dt:g} s is {steps:.3g} control steps: "
+                f"recording them would take at least {format_bytes(recording_bytes(steps, 2))} "
+                f"of memory; vlctrl runs at most {MAX_STEPS:.3g} steps (a longer dt or a "
+                "shorter duration)"
+            )
         _set(self, "dt", dt)
         _set(self, "duration", duration)
         _set(self, "window", (start, end))

@@ -39,7 +39,7 @@ from vlctrl.results.outputs import atomic_write_json, atomic_write_text
 from vlctrl.results.records import versions
 from vlctrl.scenario import paper
 from vlctrl.scenario.gains import GAIN_SET_NAMES, TUNED_GAINS, describe_gains, gain_space
-from vlctrl.scenario.loading import load_scenario_file, scenario_from_mapping
+from vlctrl.scenario.loading import load_toml_file, scenario_from_mapping
 from vlctrl.scenario.specs import PLANES, Gains, Scenario, is_finite_number
 from vlctrl.studies.sweep import SweepResult, run_many
 
@@ -263,17 +263,22 @@ def matrix_from_mapping(
         window = data["window"]
         if isinstance(window, int | float) and not isinstance(window, bool):
             window = [window]
-        if not isinstance(window, list) or not 1 <= len(window) <= 2:
-            raise ConfigError(f"{source}: window must be [start] or [start, end], got {window!r}")
+        if (
+            not isinstance(window, list)
+            or not 1 <= len(window) <= 2
+            or not all(is_finite_number(w) for w in window)
+        ):
+            raise ConfigError(
+                f"{source}: window must be [start] or [start, end] in seconds, got {window!r}"
+            )
         fields_["window"] = (float(window[0]), float(window[1]) if len(window) == 2 else None)
     return replace(out, **fields_)
 
 
 def load_matrix(path: str | Path, base: BenchMatrix) -> BenchMatrix:
     """Read a bench config file over ``base``."""
-    data = load_scenario_file(path)  # the same TOML reading and errors as scenario files
-    data.pop("name", None)
-    return matrix_from_mapping(data, base, source=str(path))
+    data = load_toml_file(path, what="bench config")
+    return matrix_from_mapping(data, base, source=f"bench config {path}")
 
 
 def matrix_to_mapping(matrix: BenchMatrix) -> dict[str, Any]:

@@ -12,6 +12,8 @@ __all__ = [
     "LogReadError",
     "ModelError",
     "OutputExistsError",
+    "OutputLockedError",
+    "OutputWriteError",
     "UnreachableReferenceError",
     "VlctrlError",
 ]
@@ -37,6 +39,16 @@ class ModelError(VlctrlError):
 
 class OutputExistsError(VlctrlError):
     """The output directory holds an earlier run and `--force` was not given."""
+
+
+class OutputLockedError(OutputExistsError):
+    """Another vlctrl command is writing into the output directory (names its pid)."""
+
+
+class OutputWriteError(VlctrlError):
+    """An output could not be written part way (a full disk, an I/O error): exit code 4."""
+
+    exit_code = 4
 
 
 class LogReadError(VlctrlError):

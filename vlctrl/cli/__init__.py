@@ -1,17 +1,23 @@
 """The ``vlctrl`` command line: one module per subcommand, errors as one line and an exit code.
 
-Exit codes: 0 success, 2 bad input (any `VlctrlError`), 3 a run diverged
-(its metrics are still written), 130 interrupted.
+Exit codes: 0 success, 2 bad input (a `VlctrlError`), 3 a run diverged (its
+metrics are still written), 4 an output could not be written (a full disk),
+130 interrupted (Ctrl-C), 143 terminated (SIGTERM), 141 the output pipe closed
+(``vlctrl list | head -1``).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import os
+import re
 import sys
 from collections.abc import Sequence
-from typing import NoReturn
+from typing import Any, NoReturn
 
+from vlctrl import interrupts
 from vlctrl.errors import VlctrlError
 
 __all__ = ["COMMANDS", "main"]
@@ -20,8 +26,19 @@ __all__ = ["COMMANDS", "main"]
 COMMANDS = ("run", "model", "tune", "list", "inspect", "bench", "validate", "reproduce")
 
 
+# A value that starts with a minus but is a number or a list of numbers ("-0.01,0.01",
+# "-inf", "-1e-3"), which argparse would otherwise take for an unknown option.
+_NEGATIVE_VALUE = re.compile(r"^-(\d|\.\d|inf\b|nan\b|infinity\b)[\w.+\-,]*$", re.IGNORECASE)
+
+EXIT_PIPE_CLOSED = 141  # 128 + SIGPIPE, what a shell reports for a writer whose reader left
+
+
 class ArgumentParser(argparse.ArgumentParser):
     """argparse with one-line errors: no usage dump, just what is wrong and where to look."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = _NEGATIVE_VALUE
 
     def error(self, message: str) -> NoReturn:
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
@@ -46,20 +63,52 @@ def build_parser() -> ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``vlctrl`` console script."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if getattr(args, "handler", None) is None:
-        parser.print_help()
-        return 2
-    try:
-        return int(args.handler(args))
-    except VlctrlError as exc:
-        print(f"vlctrl {args.command}: error: {exc}", file=sys.stderr)
-        return exc.exit_code
-    except KeyboardInterrupt:
-        print(f"vlctrl {args.command}: interrupted", file=sys.stderr)
-        return 130
+    """Entry point of the ``vlctrl`` console script.
+
+    Whatever happens, the outcome is an exit code and at most one line on
+    stderr: Ctrl-C and SIGTERM at any moment (start-up included), a reader that
+    closes the pipe, or memory running out.
+
+    Args:
+        argv: The arguments; None for the process's own command line, in which
+            case main is the whole process, and its signal handlers stay in place
+            to ignore a signal that arrives while the interpreter exits.
+    """
+    command = "vlctrl"
+    with interrupts.handle_signals(restore=argv is not None):
+        try:
+            parser = build_parser()
+            args = parser.parse_args(argv)
+            if getattr(args, "handler", None) is None:
+                parser.print_help()
+                return 2
+            command = f"vlctrl {args.command}"
+            return int(args.handler(args))
+        except VlctrlError as exc:
+            _say(f"{command}: error: {exc}")
+            return exc.exit_code
+        except KeyboardInterrupt as exc:
+            _say(f"{command}: {interrupts.signal_name(exc)}")
+            return interrupts.exit_code(exc)
+        except BrokenPipeError:
+            _silence_stdout()
+            return EXIT_PIPE_CLOSED
+        except MemoryError:
+            _say(f"{command}: error: out of memory (a shorter run, or a longer --dt, needs less)")
+            return 2
+
+
+def _say(line: str) -> None:
+    """One line on stderr, never a second failure (stderr itself may be a closed pipe)."""
+    with contextlib.suppress(OSError, ValueError):
+        print(line.replace("\n", " "), file=sys.stderr, flush=True)
+
+
+def _silence_stdout() -> None:
+    # Python flushes stdout at exit; with the reader gone that would fail again, loudly.
+    with contextlib.suppress(OSError, ValueError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
 
 
 if __name__ == "__main__":  # pragma: no cover

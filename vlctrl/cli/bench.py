@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from vlctrl.errors import ConfigError
-from vlctrl.results.outputs import prepare_output_dir
+from vlctrl.results.outputs import claim_output_dir
 from vlctrl.studies.bench import full_matrix, load_matrix, plan, quick_matrix, run_bench
 from vlctrl.studies.sweep import EXECUTORS
 
@@ -53,7 +53,9 @@ def register(subparsers: Any) -> None:
         "--workers", type=int, metavar="N", help="parallel workers (default: every core)"
     )
     parser.add_argument(
-        "--force", action="store_true", help="overwrite the outputs of an earlier bench in DIR"
+        "--force",
+        action="store_true",
+        help="replace the outputs of an earlier bench in DIR (only vlctrl's own files)",
     )
     parser.set_defaults(handler=handle)
 
@@ -115,20 +117,22 @@ def handle(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
         raise ConfigError(f"--workers must be at least 1, got {args.workers}")
     bench_plan = plan(matrix)
-    out = prepare_output_dir(args.out, force=args.force, products=PRODUCTS)
     progress = _Progress()
     command = _command(args)
-    try:
-        state = run_bench(
-            bench_plan,
-            out,
-            executor=args.executor,
-            workers=args.workers,
-            progress=progress,
-            command=command,
-        )
-    finally:
-        progress.close()
+    with claim_output_dir(
+        args.out, force=args.force, products=PRODUCTS, command="vlctrl bench"
+    ) as out:
+        try:
+            state = run_bench(
+                bench_plan,
+                out,
+                executor=args.executor,
+                workers=args.workers,
+                progress=progress,
+                command=command,
+            )
+        finally:
+            progress.close()
     diverged = sum(1 for r in state.records if r.get("status") != "completed")
     skipped = sum(1 for c in bench_plan.cells if c.scenario is None)
     print(

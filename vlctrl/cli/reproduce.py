@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from vlctrl.errors import ConfigError
-from vlctrl.results.outputs import prepare_output_dir
+from vlctrl.results.outputs import claim_output_dir
 from vlctrl.studies.sweep import EXECUTORS
 
 __all__ = ["register"]
@@ -28,7 +28,9 @@ def register(subparsers: Any) -> None:
     )
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
     parser.add_argument(
-        "--force", action="store_true", help="overwrite the outputs of an earlier run in DIR"
+        "--force",
+        action="store_true",
+        help="replace the outputs of an earlier run in DIR (only vlctrl's own files)",
     )
     parser.add_argument(
         "--duration", type=float, metavar="S", help="run length in s (default: the cases' 5 s)"
@@ -109,17 +111,19 @@ def handle(args: argparse.Namespace) -> int:
     # Validate the case scenarios before touching the output directory.
     for case in CASES:
         case_scenario(case, "horizontal", "paper", settings)
-    out = prepare_output_dir(args.out, force=args.force, products=PRODUCTS)
-    prepare_products(out)
     started = time.perf_counter()
 
     def progress(message: str) -> None:
         print(f"\rreproduce: {message}".ljust(78), end="", file=sys.stderr, flush=True)
 
-    try:
-        reproduce(out, settings, progress=progress, command=_command(args))
-    finally:
-        print(file=sys.stderr)
+    with claim_output_dir(
+        args.out, force=args.force, products=PRODUCTS, command="vlctrl reproduce"
+    ) as out:
+        prepare_products(out)
+        try:
+            reproduce(out, settings, progress=progress, command=_command(args))
+        finally:
+            print(file=sys.stderr)
     print(f"reproduce: done in {time.perf_counter() - started:.0f} s")
     print(f"  wrote {out}/: {', '.join(PRODUCTS)}, figures/")
     print(f"  read {out}/report.md")

@@ -16,10 +16,12 @@ from vlctrl.bondgraph_ref import (
     FORMULATIONS,
     check_modelled_controller,
 )
+from vlctrl.cli.run import default_out_dir
 from vlctrl.cli.scenario_args import add_scenario_arguments, scenario_from_args
 from vlctrl.errors import ConfigError, VlctrlError
-from vlctrl.results.outputs import atomic_write_json, prepare_output_dir
+from vlctrl.results.outputs import atomic_write_json, claim_output_dir, json_safe
 from vlctrl.scenario.loading import load_scenario_file
+from vlctrl.scenario.specs import Scenario, non_negative, positive
 from vlctrl.studies.validation import PRODUCTS, validate, write_validation
 
 __all__ = ["DEFAULT_DURATION_S", "register"]
@@ -87,7 +89,9 @@ def register(subparsers: Any) -> None:
         "--out", type=Path, metavar="DIR", help="output directory (default runs/NAME-validation)"
     )
     parser.add_argument(
-        "--force", action="store_true", help="overwrite the outputs of an earlier validation in DIR"
+        "--force",
+        action="store_true",
+        help="replace the outputs of an earlier validation in DIR (only vlctrl's own files)",
     )
     parser.set_defaults(handler=handle)
 
@@ -115,12 +119,29 @@ def handle(args: argparse.Namespace) -> int:
     for flag, value in (("--rtol", args.rtol), ("--atol", args.atol)):
         if not math.isfinite(value) or value <= 0:
             raise ConfigError(f"{flag} must be positive, got {value}")
+    if args.pad_stiffness is not None:
+        positive(args.pad_stiffness, "--pad-stiffness: pad stiffness")
+    if args.pad_damping is not None:
+        non_negative(args.pad_damping, "--pad-damping: pad damping")
     _fill_defaults(args)
     scenario = scenario_from_args(args)
     if controller:
         check_modelled_controller(scenario)
-    out = args.out if args.out is not None else Path("runs") / f"{scenario.name}-validation"
-    out = prepare_output_dir(out, force=args.force, products=PRODUCTS)
+    out = args.out if args.out is not None else default_out_dir(scenario, "-validation")
+    claim = claim_output_dir(out, force=args.force, products=PRODUCTS, command="vlctrl validate")
+    wrote = False
+    try:
+        code = _validate(args, scenario, controller, claim.path)
+        wrote = True
+        return code
+    finally:
+        if wrote:
+            claim.release()
+        else:
+            claim.abandon()
+
+
+def _validate(args: argparse.Namespace, scenario: Scenario, controller: bool, out: Path) -> int:
     options: dict[str, Any] = {
         "formulation": args.formulation,
         "controller": controller,
@@ -135,11 +156,13 @@ def handle(args: argparse.Namespace) -> int:
         options["pad_damping"] = args.pad_damping
     try:
         result = validate(scenario, **options)
+    except ConfigError:
+        raise  # bad input: nothing was run, nothing is left to block the corrected retry
     except VlctrlError as exc:
-        # a failed run still leaves a readable record of what was tried
+        # a run that failed still leaves a readable record of what was tried
         atomic_write_json(
             out / "validation.json",
-            {"status": "error", "error": str(exc), "scenario": scenario.name, **options},
+            json_safe({"status": "error", "error": str(exc), "scenario": scenario.name, **options}),
         )
         raise
     write_validation(out, result)

@@ -8,6 +8,7 @@ import mujoco
 import numpy as np
 
 from vlctrl.results.metrics import Metrics
+from vlctrl.results.outputs import json_safe
 from vlctrl.scenario.specs import Scenario
 
 __all__ = ["describe_scenario", "run_record", "versions"]
@@ -30,10 +31,11 @@ def run_record(
     """One run's scenario summary and metrics as plain, JSON-writable values.
 
     Units are in the key names: ``_s`` seconds, ``_mm`` millimetres, ``_nm``
-    newton-metres, ``_m`` metres.
+    newton-metres, ``_m`` metres. A non-finite number (a diverged run's peak
+    torque, a parameter that overflowed) is written as null.
     """
     gains = scenario.controller.gains
-    return {
+    record = {
         "scenario": scenario.name,
         "controller": scenario.controller.name,
         "controller_parameters": controller_parameters,
@@ -52,6 +54,7 @@ def run_record(
         **metrics.to_json(),
         "versions": versions(),
     }
+    return json_safe(record)
 
 
 def describe_scenario(scenario: Scenario) -> str:

@@ -29,11 +29,8 @@ import contextlib
 import json
 import math
 import os
-import signal
-import tempfile
-import threading
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import IO, Any
 
@@ -42,8 +39,10 @@ import orjson
 from mcap.writer import CompressionType, Writer
 from numpy.typing import NDArray
 
+from vlctrl import interrupts
 from vlctrl.arm.kinematics import absolute_angles, joint_positions, tip_position, tip_velocity
-from vlctrl.errors import ConfigError
+from vlctrl.errors import ConfigError, OutputWriteError
+from vlctrl.results import outputs
 from vlctrl.results.mcap.schemas import (
     CONTROLLER_SCHEMA_NAME,
     TIP_SCHEMA,
@@ -51,7 +50,7 @@ from vlctrl.results.mcap.schemas import (
     controller_schema,
     foxglove_schema,
 )
-from vlctrl.results.outputs import publish_temporary
+from vlctrl.results.outputs import publish_temporary, temporary_for, write_error
 from vlctrl.results.records import versions
 from vlctrl.scenario.loading import scenario_to_mapping
 from vlctrl.sim.loop import Recording, Sample
@@ -117,31 +116,6 @@ def frame_names(links: int) -> list[str]:
 
 def _stamp(ns: int) -> dict[str, int]:
     return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
-
-
-@contextlib.contextmanager
-def _interrupts_deferred() -> Iterator[None]:
-    """Hold Ctrl-C until the block is done, then raise it.
-
-    A KeyboardInterrupt inside the mcap writer could leave half a record in the
-    chunk being built, and the file unreadable from there on; held here, it
-    arrives between messages and the loop finishes the log cleanly. Only the main
-    thread receives signals, and only Python's own handler is replaced.
-    """
-    if (
-        threading.current_thread() is not threading.main_thread()
-        or signal.getsignal(signal.SIGINT) is not signal.default_int_handler
-    ):
-        yield
-        return
-    received: list[int] = []
-    signal.signal(signal.SIGINT, lambda signum, frame: received.append(signum))
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-    if received:
-        raise KeyboardInterrupt
 
 
 def _encode(message: dict[str, Any]) -> bytes:
@@ -249,14 +223,9 @@ class McapRecorder:
         self._pending: list[Sample] = []
         self._sequence: dict[str, int] = dict.fromkeys(TOPICS, 0)
         self._last_ns: int | None = None
-        try:
-            handle, temporary = tempfile.mkstemp(
-                prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent
-            )
-        except OSError as exc:
-            raise ConfigError(f"cannot create {self.path}: {exc.strerror}") from None
-        self._temporary = Path(temporary)
-        self._stream: IO[bytes] = os.fdopen(handle, "wb")
+        self.error = ""  # why the file could not be written, if it could not
+        handle, self._temporary = temporary_for(self.path)
+        self._stream: IO[bytes] = outputs.open_temporary(handle, self.path)
         try:
             self._writer = Writer(
                 self._stream, chunk_size=_CHUNK_BYTES, compression=CompressionType.ZSTD
@@ -288,6 +257,8 @@ class McapRecorder:
                 media_type="application/xml",
                 data=prepared.mjcf.encode("utf-8"),
             )
+        except OSError as exc:
+            raise self._failed(exc) from None
         except BaseException:
             self._abandon()
             raise
@@ -307,8 +278,16 @@ class McapRecorder:
 
     def _abandon(self) -> None:
         self.finished = True
-        self._stream.close()
+        with contextlib.suppress(OSError):  # closing flushes: a full disk fails again here
+            self._stream.close()
         self._temporary.unlink(missing_ok=True)
+
+    def _failed(self, exc: OSError) -> OutputWriteError:
+        """Give up on a file that cannot be written: remove it, say why once."""
+        error = write_error(self.path, exc)
+        self.error = str(error)
+        self._abandon()
+        return error
 
     # -- Recorder protocol -------------------------------------------------
 
@@ -318,14 +297,19 @@ class McapRecorder:
             raise RuntimeError("McapRecorder.record after finish")
         self._pending.append(sample)
         if len(self._pending) >= _BATCH:
-            with _interrupts_deferred():
-                self._flush()
+            # A signal inside the mcap writer could leave half a record in the chunk being
+            # built, and the file unreadable from there on: held, it arrives between batches.
+            with interrupts.deferred():
+                try:
+                    self._flush()
+                except OSError as exc:
+                    raise self._failed(exc) from None
 
     def finish(self, recording: Recording) -> None:
         """Write what is queued and the ``status`` record, close the file and rename it."""
         if self.finished:
             return
-        with _interrupts_deferred():
+        with interrupts.deferred():
             self._finish(recording)
 
     def _finish(self, recording: Recording) -> None:
@@ -346,9 +330,13 @@ class McapRecorder:
                 },
             )
             self._writer.finish()
+            self._stream.flush()
+            os.fsync(self._stream.fileno())
             self._stream.close()
             publish_temporary(self._temporary, self.path)
             self.finished = True
+        except OSError as exc:
+            raise self._failed(exc) from None
         except BaseException:
             self._abandon()
             raise

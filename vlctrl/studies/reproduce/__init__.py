@@ -23,9 +23,9 @@ x plane x gain set), ``analysis.json`` (every analysis number), ``sweep.json``
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
-import shutil
 import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
@@ -1307,7 +1307,23 @@ def _fmt_param(value: Any) -> str:
 
 
 def prepare_products(out: Path) -> None:
-    """Remove an earlier run's figures folder (this command's own) before a forced rerun."""
+    """Remove an earlier run's figures (this command's own files only) before a forced rerun.
+
+    Each case's folder loses the figure files `write_run_figures` writes, by name,
+    and is removed only if that leaves it empty; anything else in them stays.
+    """
+    from vlctrl.results.figures import PRODUCTS as FIGURE_FILES
+    from vlctrl.results.outputs import remove_products
+
     figures = out / FIGURES_DIR
-    if figures.is_dir():
-        shutil.rmtree(figures)
+    if not figures.is_dir():
+        return
+    for case in CASES:
+        for gain_set in GAIN_SETS:
+            folder = figures / f"{case.name}-{gain_set}"
+            if folder.is_dir() and not folder.is_symlink():
+                remove_products(folder, FIGURE_FILES)
+                with contextlib.suppress(OSError):
+                    folder.rmdir()  # only if empty
+    with contextlib.suppress(OSError):
+        figures.rmdir()

@@ -133,7 +133,7 @@ def test_a_reference_that_overflows_is_refused_in_one_line(
         capsys, "run", "--trajectory", "eight", "--param", "f0=1e308", *SHORT, "--out", str(out)
     )
     assert code == 2, err
-    assert "reference is not a finite number at t = 0.0000 s" in err
+    assert "eight: these parameters give a term beyond a float's range" in err
     assert len(err.strip().splitlines()) == 1
     assert not out.exists()
 

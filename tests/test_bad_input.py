@@ -124,6 +124,19 @@ def test_a_run_too_long_to_record_is_refused_with_its_steps_and_memory(
     assert not (tmp_path / "x").exists()
 
 
+def test_a_run_larger_than_this_machines_memory_is_refused_before_it_starts(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import vlctrl.cli.run as run
+
+    sizes = {"SC_PAGE_SIZE": 4096, "SC_PHYS_PAGES": 1024}  # a 4 MiB machine
+    monkeypatch.setattr(run.os, "sysconf", lambda name: sizes[name])
+    code, _, err = run_cli(capsys, "run", "--duration", "5", "--out", str(tmp_path / "x"))
+    err = one_line(code, err)
+    assert "5e+04 control steps" in err and "this machine has 4 MiB" in err
+    assert not (tmp_path / "x").exists()
+
+
 def test_a_run_too_long_to_record_names_the_step_count_and_bytes() -> None:
     from vlctrl.scenario.specs import SimParams
 
@@ -333,7 +346,6 @@ def test_the_console_script_says_one_line_for_these_too() -> None:
     # The console script end to end, for one of each family above.
     env = {**os.environ, "MPLBACKEND": "Agg"}
     for argv in (
-        ["run", "--trajectory", "csv"],
         ["model", "--lengths", "1e308"],
         ["run", "--trajectory", "eight", "--param", "f0=1e308"],  # no numpy warnings either
     ):

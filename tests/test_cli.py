@@ -219,3 +219,13 @@ def test_console_script_bad_input_has_no_traceback(tmp_path: Path) -> None:
     assert result.stderr.strip() == (
         "vlctrl run: error: command line: [arm] links must be at least 2, got 1"
     )
+
+
+def test_main_runs_twice_in_one_process_whatever_was_imported(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    # Importing the `list` command binds vlctrl.cli.list, which must not shadow a builtin there.
+    import vlctrl.cli.list  # noqa: F401
+
+    assert main(["list"]) == 0 and main(["list"]) == 0
+    assert "controllers:" in capsys.readouterr().out

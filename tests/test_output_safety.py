@@ -201,22 +201,23 @@ DISK_SIZES = ["8k", "160k", "900k", "4m"]
 
 
 @pytest.mark.parametrize("size", DISK_SIZES)
-def test_a_full_disk_is_one_line_and_nothing_claims_completion(size: str, tmp_path: Path) -> None:
+def test_a_full_disk_is_one_line_and_nothing_claims_completion(
+    size: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     disk = tmp_path / "disk"
     with mounted(disk, f"size={size}") as ok:
         if not ok:
             pytest.skip("cannot mount a tmpfs here (see the writer-failure test below)")
         out = disk / "run"
-        result = subprocess.run(
-            [*cli_command(), "run", "--duration", "0.6", "--window", "0.2", "--log-rate",
-             "2000", "--out", str(out)],
-            capture_output=True, text=True, timeout=300, check=False,
+        code, _, err = run_cli(
+            capsys, "run", "--duration", "0.6", "--window", "0.2", "--log-rate", "2000",
+            "--out", str(out),
         )  # fmt: skip
-        assert "Traceback" not in result.stderr
-        if result.returncode != 0:
-            assert result.returncode == 4, result.stderr
-            assert len(result.stderr.strip().splitlines()) == 1, result.stderr
-            assert "No space left on device" in result.stderr
+        assert "Traceback" not in err
+        if code != 0:
+            assert code == 4, err
+            assert len(err.strip().splitlines()) == 1, err
+            assert "No space left on device" in err
         if out.exists():
             check_nothing_claims_completion(out)
             assert not [p.name for p in out.iterdir() if p.name.endswith(".tmp")]

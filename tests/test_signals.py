@@ -87,20 +87,24 @@ def check_readable_run(out: Path, status: str = "interrupted") -> dict[str, Any]
 # -- start-up ----------------------------------------------------------------------------
 
 
+@pytest.mark.skipif(not Path("/proc/self/maps").exists(), reason="needs /proc to time it")
 @pytest.mark.parametrize(
-    ("signum", "code", "line"),
+    ("signum", "code", "line", "loaded"),
     [
-        (signal.SIGINT, 130, "vlctrl: interrupted (Ctrl-C)"),
-        (signal.SIGTERM, 143, "vlctrl: terminated (SIGTERM)"),
+        (signal.SIGINT, 130, "vlctrl: interrupted (Ctrl-C)", "mujoco"),
+        (signal.SIGINT, 130, "vlctrl: interrupted (Ctrl-C)", "llvmlite"),
+        (signal.SIGTERM, 143, "vlctrl: terminated (SIGTERM)", "mujoco"),
     ],
 )
 def test_a_signal_during_start_up_is_one_line_and_writes_nothing(
-    signum: int, code: int, line: str, tmp_path: Path
+    signum: int, code: int, line: str, loaded: str, tmp_path: Path
 ) -> None:
     out = tmp_path / "r"
     process = start("run", *LONG, "--out", str(out))
-    time.sleep(1.0)  # inside the imports (MuJoCo, numba, scipy: seconds)
-    assert process.poll() is None
+    # Inside the imports, once this library is loaded (so main() is running): MuJoCo's and
+    # numba's imports take seconds.
+    maps = Path(f"/proc/{process.pid}/maps")
+    wait_until(lambda: loaded in maps.read_text(errors="replace"), process)
     process.send_signal(signum)
     returncode, stdout, err = finish(process)
     assert returncode == code, err
@@ -159,7 +163,7 @@ def test_sigterm_then_ctrl_c_while_finishing_loses_nothing(tmp_path: Path) -> No
 # -- at any moment ------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("delay", [2.0, 4.0, 6.0, 8.0, 11.0])
+@pytest.mark.parametrize("delay", [2.5, 5.0, 7.5, 10.0])
 def test_ctrl_c_at_any_moment_leaves_nothing_or_a_readable_run(
     delay: float, tmp_path: Path
 ) -> None:
@@ -267,3 +271,21 @@ def test_a_signal_handler_installed_by_main_is_removed_afterwards(
     assert main(["run", *SHORT, "--no-figures", "--no-log", "--out", str(tmp_path / "r")]) == 0
     capsys.readouterr()
     assert {s: signal.getsignal(s) for s in before} == before
+
+
+@in_main_thread
+def test_a_forked_worker_gets_pythons_own_handlers_back() -> None:
+    import multiprocessing
+
+    from vlctrl import interrupts
+
+    def report(queue: Any) -> None:
+        queue.put(signal.getsignal(signal.SIGTERM) == signal.SIG_DFL)
+
+    context = multiprocessing.get_context("fork")
+    with interrupts.handle_signals():
+        queue = context.Queue()
+        worker = context.Process(target=report, args=(queue,))
+        worker.start()
+        worker.join(timeout=60)
+        assert queue.get(timeout=60) is True

@@ -16,6 +16,7 @@ handler alone.
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
 import threading
 from collections.abc import Iterator
@@ -55,6 +56,19 @@ _STATES = [_State()]
 
 def _current() -> _State:
     return _STATES[-1]
+
+
+def _after_fork_in_child() -> None:
+    # A worker forked by a process pool is not the command: it gets Python's own handlers
+    # back (a pool stops its workers with SIGTERM, which must stop them, not raise in them).
+    if len(_STATES) > 1:
+        del _STATES[1:]
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_after_fork_in_child)
 
 
 def _exception(signum: int) -> KeyboardInterrupt:

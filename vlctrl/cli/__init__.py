@@ -22,8 +22,19 @@ from vlctrl.errors import VlctrlError
 
 __all__ = ["COMMANDS", "main"]
 
-# Subcommand modules under vlctrl.cli, in the order `vlctrl --help` lists them.
-COMMANDS = ("run", "model", "tune", "list", "inspect", "bench", "validate", "reproduce")
+# Subcommand modules under vlctrl.cli, in the order `vlctrl --help` lists them, with the one
+# line it shows for each. Only the command that runs is imported (the others pull in MuJoCo,
+# numba, scipy's integrators, ...: seconds of start-up for nothing).
+COMMANDS = {
+    "run": "run one scenario and write its metrics",
+    "model": "print the rendered MJCF of an arm",
+    "tune": "find a controller's tuned gains by the documented sweep",
+    "list": "list controllers, trajectories and gain sets",
+    "inspect": "summarise a run's MCAP log and recompute its metrics from /tip",
+    "bench": "run the benchmark matrix and write DIR/results.md",
+    "validate": "compare MuJoCo with the bond-graph reference on one scenario",
+    "reproduce": "reproduce the paper's three cases and write DIR/report.md",
+}
 
 
 # A value that starts with a minus but is a number or a list of numbers ("-0.01,0.01",
@@ -44,8 +55,13 @@ class ArgumentParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
-def build_parser() -> ArgumentParser:
-    """The full parser, each subcommand registered by its module."""
+def build_parser(command: str | None = None) -> ArgumentParser:
+    """The parser, each subcommand registered by its module.
+
+    Args:
+        command: Register only this subcommand in full (the others are listed, not
+            imported); None registers every one, "" none.
+    """
     parser = ArgumentParser(
         prog="vlctrl",
         description="Reproduce and benchmark the virtual-link controller of Sutar et al. (2013) "
@@ -57,9 +73,18 @@ def build_parser() -> ArgumentParser:
     subparsers = parser.add_subparsers(
         dest="command", metavar="COMMAND", parser_class=ArgumentParser
     )
-    for name in COMMANDS:
-        importlib.import_module(f"vlctrl.cli.{name}").register(subparsers)
+    for name, summary in COMMANDS.items():
+        if command is None or name == command:
+            importlib.import_module(f"vlctrl.cli.{name}").register(subparsers)
+        else:
+            subparsers.add_parser(name, help=summary)
     return parser
+
+
+def _command_in(argv: Sequence[str]) -> str:
+    """The subcommand ``argv`` names ("" if none): the first word that is not an option."""
+    word = next((a for a in argv if not a.startswith("-")), "")
+    return word if word in COMMANDS else ""
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -77,8 +102,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     command = "vlctrl"
     with interrupts.handle_signals(restore=argv is not None):
         try:
-            parser = build_parser()
-            args = parser.parse_args(argv)
+            # [*argv], not list(argv): importing vlctrl.cli.list shadows `list` in this module.
+            words = sys.argv[1:] if argv is None else [*argv]
+            parser = build_parser(_command_in(words))
+            args = parser.parse_args(words)
             if getattr(args, "handler", None) is None:
                 parser.print_help()
                 return 2
@@ -96,6 +123,25 @@ def main(argv: Sequence[str] | None = None) -> int:
         except MemoryError:
             _say(f"{command}: error: out of memory (a shorter run, or a longer --dt, needs less)")
             return 2
+        except Exception as exc:
+            # A Ctrl-C inside an extension module's import comes back as its ImportError.
+            interrupt = _interrupt_behind(exc)
+            if interrupt is None:
+                raise
+            _say(f"{command}: {interrupts.signal_name(interrupt)}")
+            return interrupts.exit_code(interrupt)
+
+
+def _interrupt_behind(error: BaseException) -> KeyboardInterrupt | None:
+    """The Ctrl-C or SIGTERM that caused ``error`` (through its causes), if one did."""
+    seen: set[int] = set()
+    cause: BaseException | None = error
+    while cause is not None and id(cause) not in seen:
+        if isinstance(cause, KeyboardInterrupt):
+            return cause
+        seen.add(id(cause))
+        cause = cause.__cause__ or cause.__context__
+    return None
 
 
 def _say(line: str) -> None:

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from vlctrl.cli import COMMANDS
 from vlctrl.errors import ConfigError
 from vlctrl.results.outputs import claim_output_dir
 from vlctrl.studies.bench import full_matrix, load_matrix, plan, quick_matrix, run_bench
@@ -22,7 +23,7 @@ def register(subparsers: Any) -> None:
     """Add ``bench`` to the CLI."""
     parser = subparsers.add_parser(
         "bench",
-        help="run the benchmark matrix and write DIR/results.md",
+        help=COMMANDS["bench"],
         description="Run every controller on every trajectory (circle, eight, knot), arm "
         "(3-paper, 5/8-equal, 5/8-tapered) and gain set (paper, tuned) and write "
         "DIR/results.json (one record per run), DIR/results.md (the tables) and "

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from vlctrl.cli import COMMANDS
 from vlctrl.errors import LogReadError
 from vlctrl.results.log_reader import format_report, read_log
 
@@ -16,7 +17,7 @@ def register(subparsers: Any) -> None:
     """Add ``inspect`` to the CLI."""
     parser = subparsers.add_parser(
         "inspect",
-        help="summarise a run's MCAP log and recompute its metrics from /tip",
+        help=COMMANDS["inspect"],
         description="Print the channels, message counts and time span of a run.mcap written "
         "by `vlctrl run`, its scenario, and the tip-error metrics recomputed from /tip alone "
         "over the scenario's window (they match the run's metrics.json to the log's "

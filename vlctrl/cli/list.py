@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from vlctrl.cli import COMMANDS
 from vlctrl.control.registry import CONTROLLERS, controller_names
 from vlctrl.references.trajectories import TRAJECTORIES
 from vlctrl.scenario.gains import TUNED_GAINS, describe_gains
@@ -14,7 +15,7 @@ __all__ = ["register"]
 
 def register(subparsers: Any) -> None:
     """Add ``list`` to the CLI."""
-    parser = subparsers.add_parser("list", help="list controllers, trajectories and gain sets")
+    parser = subparsers.add_parser("list", help=COMMANDS["list"])
     parser.set_defaults(handler=handle)
 
 

@@ -6,6 +6,7 @@ import argparse
 from typing import Any
 
 from vlctrl.arm.model import compile_mjcf, render_mjcf
+from vlctrl.cli import COMMANDS
 from vlctrl.cli.scenario_args import add_arm_arguments
 from vlctrl.scenario.loading import scenario_from_mapping
 from vlctrl.scenario.specs import positive
@@ -17,7 +18,7 @@ def register(subparsers: Any) -> None:
     """Add ``model`` to the CLI."""
     parser = subparsers.add_parser(
         "model",
-        help="print the rendered MJCF of an arm",
+        help=COMMANDS["model"],
         description="Print the MJCF that models/planar_n.xml.j2 renders for these arm flags "
         "(checked to compile). Save it and open it with `python -m mujoco.viewer --mjcf FILE`.",
     )

@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from vlctrl.cli import COMMANDS
 from vlctrl.errors import ConfigError
 from vlctrl.results.outputs import claim_output_dir
 from vlctrl.studies.sweep import EXECUTORS
@@ -20,7 +21,7 @@ def register(subparsers: Any) -> None:
     """Add ``reproduce`` to the CLI."""
     parser = subparsers.add_parser(
         "reproduce",
-        help="reproduce the paper's three cases and write DIR/report.md",
+        help=COMMANDS["reproduce"],
         description="Run Cases I-III of Sutar et al. (2013) in the horizontal and vertical "
         "plane with Table III's and the tuned gains, a Kp x Ki sweep, and the analysis "
         "(linearised loop, error floor, drift, gravity, errata); write DIR/report.md, "

@@ -20,6 +20,7 @@ import numpy as np
 import tomli_w
 
 from vlctrl import interrupts
+from vlctrl.cli import COMMANDS
 from vlctrl.cli.scenario_args import add_scenario_arguments, scenario_from_args
 from vlctrl.errors import ConfigError, VlctrlError
 from vlctrl.results import figures
@@ -45,7 +46,7 @@ def register(subparsers: Any) -> None:
     """Add ``run`` to the CLI."""
     parser = subparsers.add_parser(
         "run",
-        help="run one scenario and write its metrics",
+        help=COMMANDS["run"],
         description="Run one closed-loop scenario (a scenario file and/or flags) and write "
         "DIR/metrics.json, DIR/scenario.toml (the resolved scenario, rerunnable) and "
         "DIR/model.xml (the MJCF that ran), and by default DIR/run.mcap (a log for Foxglove "

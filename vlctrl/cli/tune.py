@@ -6,6 +6,7 @@ import argparse
 import sys
 from typing import Any
 
+from vlctrl.cli import COMMANDS
 from vlctrl.control.registry import controller_names
 from vlctrl.errors import ConfigError
 from vlctrl.scenario.gains import describe_gains
@@ -18,7 +19,7 @@ def register(subparsers: Any) -> None:
     """Add ``tune`` to the CLI."""
     parser = subparsers.add_parser(
         "tune",
-        help="find a controller's tuned gains by the documented sweep",
+        help=COMMANDS["tune"],
         description="Sweep a controller's gains on the tuning scenario (3-link arm, circle, "
         "3 s) and pick the best that keeps peak torque within the budget and survives both "
         "gains doubled. See vlctrl/tuning.py for the rule.",

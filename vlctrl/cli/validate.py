@@ -16,6 +16,7 @@ from vlctrl.bondgraph_ref import (
     FORMULATIONS,
     check_modelled_controller,
 )
+from vlctrl.cli import COMMANDS
 from vlctrl.cli.run import default_out_dir
 from vlctrl.cli.scenario_args import add_scenario_arguments, scenario_from_args
 from vlctrl.errors import ConfigError, VlctrlError
@@ -34,7 +35,7 @@ def register(subparsers: Any) -> None:
     """Add ``validate`` to the CLI."""
     parser = subparsers.add_parser(
         "validate",
-        help="compare MuJoCo with the bond-graph reference on one scenario",
+        help=COMMANDS["validate"],
         description="Run a scenario in MuJoCo and in the independent bond-graph reference "
         "(vlctrl.bondgraph_ref: the paper's Fig. 2 arm and Fig. 8 controller), and write "
         "DIR/validation.json (the largest tip and joint deviations, solver settings, wall "

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import subprocess
 import sys
@@ -66,3 +67,36 @@ def vlctrl_subprocess(
         timeout=600,
         check=False,
     )
+
+
+def write_mcap(
+    path: Path,
+    *,
+    metadata: dict[str, dict[str, str]],
+    tip: list[dict[str, Any]] | None = None,
+    compression: bool = True,
+) -> Path:
+    """A small valid MCAP file with these metadata records and /tip messages (JSON)."""
+    from mcap.writer import CompressionType, Writer
+
+    with path.open("wb") as stream:
+        writer = Writer(
+            stream, compression=CompressionType.ZSTD if compression else CompressionType.NONE
+        )
+        writer.start(profile="", library="tests")
+        if tip is not None:
+            schema = writer.register_schema(name="other.Tip", encoding="jsonschema", data=b"{}")
+            channel = writer.register_channel(
+                topic="/tip", message_encoding="json", schema_id=schema
+            )
+            for k, message in enumerate(tip):
+                writer.add_message(
+                    channel,
+                    log_time=k * 1_000_000,
+                    publish_time=k * 1_000_000,
+                    data=json.dumps(message).encode(),
+                )
+        for name, record in metadata.items():
+            writer.add_metadata(name, record)
+        writer.finish()
+    return path

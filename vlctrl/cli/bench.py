@@ -11,9 +11,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from vlctrl.cli import COMMANDS
 from vlctrl.cli.scenario_args import add_condition_arguments, condition_overrides
 from vlctrl.errors import ConfigError
-from vlctrl.results.outputs import prepare_output_dir
+from vlctrl.results.outputs import claim_output_dir
 from vlctrl.studies.bench import (
     PRODUCTS,
     full_matrix,
@@ -32,7 +33,7 @@ def register(subparsers: Any) -> None:
     """Add ``bench`` to the CLI."""
     parser = subparsers.add_parser(
         "bench",
-        help="run the benchmark matrix and write DIR/results.md",
+        help=COMMANDS["bench"],
         description="Run every controller on every trajectory (circle, eight, knot), arm "
         "(3-paper, 5/8-equal, 5/8-tapered) and gain set (paper, tuned), and on the paper's "
         "arm and circle under every condition (nominal, payload, noise, torque-limit, delay, "
@@ -77,7 +78,9 @@ def register(subparsers: Any) -> None:
         "--workers", type=int, metavar="N", help="parallel workers (default: every core)"
     )
     parser.add_argument(
-        "--force", action="store_true", help="overwrite the outputs of an earlier bench in DIR"
+        "--force",
+        action="store_true",
+        help="replace the outputs of an earlier bench in DIR (only vlctrl's own files)",
     )
     add_condition_arguments(parser)
     parser.set_defaults(handler=handle)
@@ -167,20 +170,22 @@ def handle(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
         raise ConfigError(f"--workers must be at least 1, got {args.workers}")
     bench_plan = plan(matrix)
-    out = prepare_output_dir(args.out, force=args.force, products=PRODUCTS)
     progress = _Progress()
     command = _command(args)
-    try:
-        state = run_bench(
-            bench_plan,
-            out,
-            executor=args.executor,
-            workers=args.workers,
-            progress=progress,
-            command=command,
-        )
-    finally:
-        progress.close()
+    with claim_output_dir(
+        args.out, force=args.force, products=PRODUCTS, command="vlctrl bench"
+    ) as out:
+        try:
+            state = run_bench(
+                bench_plan,
+                out,
+                executor=args.executor,
+                workers=args.workers,
+                progress=progress,
+                command=command,
+            )
+        finally:
+            progress.close()
     diverged = sum(1 for r in state.records if r.get("status") != "completed")
     skipped = sum(1 for c in bench_plan.cells if c.scenario is None)
     print(

@@ -6,8 +6,10 @@ import argparse
 from typing import Any
 
 from vlctrl.arm.model import compile_mjcf, render_mjcf
+from vlctrl.cli import COMMANDS
 from vlctrl.cli.scenario_args import add_arm_arguments
 from vlctrl.scenario.loading import scenario_from_mapping
+from vlctrl.scenario.specs import positive
 
 __all__ = ["register"]
 
@@ -16,7 +18,7 @@ def register(subparsers: Any) -> None:
     """Add ``model`` to the CLI."""
     parser = subparsers.add_parser(
         "model",
-        help="print the rendered MJCF of an arm",
+        help=COMMANDS["model"],
         description="Print the MJCF that models/planar_n.xml.j2 renders for these arm flags "
         "(checked to compile). Save it and open it with `python -m mujoco.viewer --mjcf FILE`.",
     )
@@ -43,14 +45,13 @@ def handle(args: argparse.Namespace) -> int:
         arm["lengths"] = _number_list(args.lengths, "--lengths")
     if args.masses is not None:
         arm["masses"] = _number_list(args.masses, "--masses")
-    sim = {
-        key: value
-        for key, value in (("dt", args.dt), ("integrator", args.integrator))
-        if value is not None
-    }
-    scenario = scenario_from_mapping(
-        {"arm": arm, "sim": {**sim, "window": [0.0]}}, source="command line"
-    )
+    sim: dict[str, Any] = {"window": [0.0]}
+    if args.integrator is not None:
+        sim["integrator"] = args.integrator
+    if args.dt is not None:
+        # --dt is MuJoCo's timestep; `model` runs nothing, so the duration is one step.
+        sim["dt"] = sim["duration"] = positive(args.dt, "--dt")
+    scenario = scenario_from_mapping({"arm": arm, "sim": sim}, source="command line")
     mjcf = render_mjcf(scenario.arm, scenario.sim)
     compile_mjcf(mjcf)
     print(mjcf, end="")

@@ -81,6 +81,9 @@ OBSERVATION_FIELDS = (
 _MM = 1e3
 
 
+RENDER_MODES = ("rgb_array",)
+
+
 class ArmTrackingEnv(gym.Env[FloatArray, FloatArray]):
     """A scenario's arm as an environment: torques in, what a controller sees out.
 
@@ -95,7 +98,7 @@ class ArmTrackingEnv(gym.Env[FloatArray, FloatArray]):
             (``duration=1.0``, ``noise_q=1e-4``, ``trajectory="knot"``).
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}  # noqa: RUF012 (gymnasium's)
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 30}  # noqa: RUF012 (gymnasium's)
 
     def __init__(
         self,
@@ -106,7 +109,7 @@ class ArmTrackingEnv(gym.Env[FloatArray, FloatArray]):
         max_torque: float = 1.0,
         **overrides: Any,
     ) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+        if render_mode is not None and render_mode not in RENDER_MODES:
             raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         for what, value in (("torque_weight", torque_weight), ("max_torque", max_torque)):
             if not isinstance(value, int | float) or not np.isfinite(value) or value < 0:

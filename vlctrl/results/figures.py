@@ -25,11 +25,12 @@ from numpy.typing import NDArray
 
 from vlctrl.arm.kinematics import joint_positions, tip_position
 from vlctrl.results.outputs import atomic_write_bytes
-from vlctrl.sim.runner import RunResult
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
+
+    from vlctrl.sim.runner import RunResult
 
 __all__ = [
     "ANIMATION_FRAMES",

@@ -5,7 +5,6 @@ from __future__ import annotations
 from dataclasses import asdict
 from typing import Any
 
-import mujoco
 import numpy as np
 
 from vlctrl.results.metrics import Metrics
@@ -17,6 +16,8 @@ __all__ = ["describe_scenario", "run_record", "versions"]
 
 def versions() -> dict[str, str]:
     """Versions of vlctrl and of the libraries that decide its numbers."""
+    import mujoco
+
     from vlctrl import __version__
 
     return {"vlctrl": __version__, "mujoco": mujoco.__version__, "numpy": np.__version__}
@@ -32,10 +33,11 @@ def run_record(
     """One run's scenario summary and metrics as plain, JSON-writable values.
 
     Units are in the key names: ``_s`` seconds, ``_mm`` millimetres, ``_nm``
-    newton-metres, ``_m`` metres.
+    newton-metres, ``_m`` metres. A non-finite number (a diverged run's peak
+    torque, a parameter that overflowed) is written as null.
     """
     gains = scenario.controller.gains
-    return {
+    record = {
         "scenario": scenario.name,
         "controller": scenario.controller.name,
         "controller_parameters": controller_parameters,
@@ -56,6 +58,7 @@ def run_record(
         **metrics.to_json(),
         "versions": versions(),
     }
+    return json_safe(record)
 
 
 def describe_scenario(scenario: Scenario) -> str:

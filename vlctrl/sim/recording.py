@@ -13,7 +13,6 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Protocol
 
-import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
@@ -113,6 +112,8 @@ def capture_mujoco_warnings() -> Iterator[list[str]]:
     MuJoCo reports each kind of warning once per MjData through this hook.
     """
     messages: list[str] = []
+    import mujoco
+
     previous = mujoco.get_mju_user_warning()
     mujoco.set_mju_user_warning(messages.append)
     try:

@@ -48,7 +48,7 @@ from vlctrl.results.outputs import atomic_write_json, atomic_write_text
 from vlctrl.results.records import versions
 from vlctrl.scenario import paper
 from vlctrl.scenario.gains import GAIN_SET_NAMES, TUNED_GAINS, describe_gains, paper_gains_apply
-from vlctrl.scenario.loading import load_scenario_file, scenario_from_mapping
+from vlctrl.scenario.loading import load_toml_file, scenario_from_mapping
 from vlctrl.scenario.specs import PLANES, Conditions, Gains, Scenario, is_finite_number
 from vlctrl.sim.runner import prepare, run_scenario
 from vlctrl.studies.bench_figures import FIGURE_FILES, write_bench_figures
@@ -480,8 +480,14 @@ def matrix_from_mapping(
         window = data["window"]
         if isinstance(window, int | float) and not isinstance(window, bool):
             window = [window]
-        if not isinstance(window, list) or not 1 <= len(window) <= 2:
-            raise ConfigError(f"{source}: window must be [start] or [start, end], got {window!r}")
+        if (
+            not isinstance(window, list)
+            or not 1 <= len(window) <= 2
+            or not all(is_finite_number(w) for w in window)
+        ):
+            raise ConfigError(
+                f"{source}: window must be [start] or [start, end] in seconds, got {window!r}"
+            )
         fields_["window"] = (float(window[0]), float(window[1]) if len(window) == 2 else None)
     if "crossed" in data:
         if not isinstance(data["crossed"], bool):
@@ -497,9 +503,8 @@ def matrix_from_mapping(
 
 def load_matrix(path: str | Path, base: BenchMatrix) -> BenchMatrix:
     """Read a bench config file over ``base``."""
-    data = load_scenario_file(path)  # the same TOML reading and errors as scenario files
-    data.pop("name", None)
-    return matrix_from_mapping(data, base, source=str(path))
+    data = load_toml_file(path, what="bench config")
+    return matrix_from_mapping(data, base, source=f"bench config {path}")
 
 
 def with_command_line_condition(

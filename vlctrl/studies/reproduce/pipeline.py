@@ -9,8 +9,8 @@ and the paper-level gains) and the analysis.
 
 from __future__ import annotations
 
+import contextlib
 import os
-import shutil
 import time
 from collections.abc import Callable
 from dataclasses import replace
@@ -32,10 +32,25 @@ FIGURES_DIR = "figures"
 
 
 def prepare_products(out: Path) -> None:
-    """Remove an earlier run's figures folder (this command's own) before a forced rerun."""
+    """Remove an earlier run's figures (this command's own files only) before a forced rerun.
+
+    Each run's folder under ``figures/`` loses the figure files
+    `write_run_figures` writes, by name, and is removed only if that leaves it
+    empty; anything else in them (a user's notes) stays, and so do symbolic links.
+    """
+    from vlctrl.results.figures import PRODUCTS as FIGURE_FILES
+    from vlctrl.results.outputs import remove_products
+
     figures = out / FIGURES_DIR
-    if figures.is_dir():
-        shutil.rmtree(figures)
+    if not figures.is_dir() or figures.is_symlink():
+        return
+    for folder in sorted(figures.iterdir()):
+        if folder.is_dir() and not folder.is_symlink():
+            remove_products(folder, FIGURE_FILES)
+            with contextlib.suppress(OSError):
+                folder.rmdir()  # only if empty
+    with contextlib.suppress(OSError):
+        figures.rmdir()
 
 
 def reproduce(

@@ -52,6 +52,8 @@ def through_the_bench(out: Path) -> None:
         'gain_sets = ["tuned"]\n'
         "duration = 0.5\n"
         "window = [0.2]\n"
+        'conditions = ["nominal"]\n'  # the full matrix's other conditions need 3 s runs
+        "speeds = [10.0]\n"
     )
     code = main(
         [

@@ -115,9 +115,9 @@ def test_load_scenario_takes_a_mapping_and_a_scenario() -> None:
     # a named set stays a name: another controller gets its own tuned set, custom gains stay
     other = vlctrl.load_scenario(again, controller="resolved-rate").controller.gains
     assert other == vlctrl.Gains(300.0, 0.3, "tuned")
-    # as with a file's gains = "tuned" and --kp: the set is replaced, ki is the default set's
+    # as with a file's gains = "tuned" and --kp: kp replaced, ki kept from the named set
     custom = vlctrl.load_scenario(again, kp=200.0)
-    assert custom.controller.gains == vlctrl.Gains(200.0, 0.01, "custom")
+    assert custom.controller.gains == vlctrl.Gains(200.0, 3e5, "custom")
 
 
 @pytest.mark.parametrize(

@@ -71,6 +71,7 @@ def test_the_gym_example_runs_a_random_and_a_pd_policy(tmp_path: Path) -> None:
     out = done.stdout
     assert "100 steps to t = 0.010 s (running)" in out
     assert "5000 steps to t = 0.500 s (completed)" in out
-    rms = [float(v) for v in re.findall(r"RMS [xy] ([0-9.e+-]+) mm", out)]
+    found = re.search(r"RMS x ([0-9.e+-]+) mm, y ([0-9.e+-]+) mm", out)
+    rms = [float(v) for v in found.groups()] if found else []
     # measured RMS x 0.00178, y 0.013 mm: the PD policy tracks to micrometres
     assert len(rms) == 2 and all(0.0005 < v < 0.04 for v in rms), out

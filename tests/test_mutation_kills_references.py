@@ -130,7 +130,7 @@ def test_a_csv_with_velocities_says_so(tmp_path: Path) -> None:
         ("t,x,y\n0,0,0\n1,0\n2,0,0\n3,0,0\n", "data row 2: expected 3 values, got 2"),
         ("0,0,0\n1,0,0\n1.5,0,0\n1.2,0,0\n2,0,0\n", "not increasing at data row 4"),
         ("t,x,y\n\n , ,\n", "needs at least 4 rows, has 0"),
-        ("0\n1\n2\n3\n", "columns must be t,x,y or t,x,y,vx,vy, got t$"),
+        ("0\n1\n2\n3\n", "has 1 columns and no header; expected 3"),
         ("t,0,0\n0,0,0\n1,0,0\n2,0,0\n3,0,0\n", "got t,0,0"),
     ],
 )
@@ -144,5 +144,5 @@ def test_more_bad_csv_files(tmp_path: Path, content: str, message: str) -> None:
 def test_a_csv_origin_must_be_known(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="origin must be 'absolute' or 'initial-tip'"):
         make_trajectory("csv", {"path": str(tmp_path), "origin": "centre"}, START)
-    with pytest.raises(ConfigError, match="does not exist"):
+    with pytest.raises(ConfigError, match="the csv trajectory needs a file"):
         make_trajectory("csv", {}, START)

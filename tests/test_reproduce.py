@@ -125,10 +125,10 @@ def test_report_has_every_section_and_only_measured_numbers(reproduction: Path) 
     records = json.loads((reproduction / "reproduction.json").read_text())["records"]
     circle = next(r for r in records if r["case"] == "circle" and r["gain_set"] == "paper")
     assert f"{circle['max_abs_error_mm']['x']:.3g}" in report  # the table is the JSON's numbers
-    found = re.search(r"largest relative difference of 48 metrics: ([^.]+)\.", report)
+    found = re.search(r"largest relative difference of 48 metrics: ([0-9.e+-]+?)\.\s", report)
     assert found is not None and (found.group(1) == "0" or float(found.group(1)) < 1e-9)
     # the single runs of the decompositions repeat the batched ones: 6 cases x PIs x 2 axes
-    found = re.search(r"largest relative difference of 24 max errors: ([^.]+)\.", report)
+    found = re.search(r"largest relative difference of 24 max errors: ([0-9.e+-]+?)\.\s", report)
     assert found is not None and (found.group(1) == "0" or float(found.group(1)) < 1e-6)
     assert "### What the paper's method gives" in report
     assert "### What a 10 kHz digital controller gives" in report

@@ -91,9 +91,9 @@ def check_readable_run(out: Path, status: str = "interrupted") -> dict[str, Any]
 @pytest.mark.parametrize(
     ("signum", "code", "line", "loaded"),
     [
-        (signal.SIGINT, 130, "vlctrl: interrupted (Ctrl-C)", "mujoco"),
-        (signal.SIGINT, 130, "vlctrl: interrupted (Ctrl-C)", "llvmlite"),
-        (signal.SIGTERM, 143, "vlctrl: terminated (SIGTERM)", "mujoco"),
+        (signal.SIGINT, 130, "vlctrl run: interrupted (Ctrl-C)", "mujoco"),
+        (signal.SIGINT, 130, "vlctrl run: interrupted (Ctrl-C)", "llvmlite"),
+        (signal.SIGTERM, 143, "vlctrl run: terminated (SIGTERM)", "mujoco"),
     ],
 )
 def test_a_signal_during_start_up_is_one_line_and_writes_nothing(
@@ -101,7 +101,8 @@ def test_a_signal_during_start_up_is_one_line_and_writes_nothing(
 ) -> None:
     out = tmp_path / "r"
     process = start("run", *LONG, "--out", str(out))
-    # Inside the imports, once this library is loaded (so main() is running): MuJoCo's and
+    # Inside the imports (which `vlctrl run` makes once its flags are read), once this library
+    # is loaded: MuJoCo's and
     # numba's imports take seconds.
     maps = Path(f"/proc/{process.pid}/maps")
     wait_until(lambda: loaded in maps.read_text(errors="replace"), process)
@@ -110,7 +111,10 @@ def test_a_signal_during_start_up_is_one_line_and_writes_nothing(
     assert returncode == code, err
     check_one_line(err, line)
     assert stdout == ""
-    assert not out.exists()
+    # Interrupted before the run claimed its directory, nothing is written; a signal in the
+    # imports the loop makes (numba's, once the inputs are written) leaves a readable run.
+    if out.exists():
+        check_readable_run(out)
 
 
 # -- during the closed loop -----------------------------------------------------------------
@@ -156,7 +160,11 @@ def test_sigterm_then_ctrl_c_while_finishing_loses_nothing(tmp_path: Path) -> No
         time.sleep(0.003)
         process.send_signal(signal.SIGINT)
     returncode, _, err = finish(process)
-    assert returncode == 143, err  # the first signal says how it ended
+    # The first signal Python handles says how it ended: SIGTERM, unless the Ctrl-C arrived
+    # while the compiled loop still had both pending (CPython then runs SIGINT's handler
+    # first, in signal-number order): on a loaded machine it can.
+    assert returncode in (130, 143), err
+    check_one_line(err, "vlctrl run: " + ("terminated" if returncode == 143 else "interrupted"))
     check_readable_run(out)
 
 
@@ -251,10 +259,10 @@ def test_ctrl_c_while_the_log_is_being_opened_still_leaves_a_complete_log(
 ) -> None:
     import vlctrl.sim.loop as loop
 
-    def interrupted_warm_up(*args: Any, **kwargs: Any) -> None:
-        raise KeyboardInterrupt  # before the loop's first step
+    def interrupted_reset(*args: Any, **kwargs: Any) -> None:
+        raise KeyboardInterrupt  # the log is open, the loop has not taken its first step
 
-    monkeypatch.setattr(loop, "warm_up", interrupted_warm_up)
+    monkeypatch.setattr(loop, "reset_to_initial", interrupted_reset)
     out = tmp_path / "r"
     code = main(["run", *SHORT, "--out", str(out)])
     err = capsys.readouterr().err

@@ -225,8 +225,11 @@ def test_single_precision_input_is_computed_in_double() -> None:
     assert arm32.lengths == pytest.approx(arm64.lengths, rel=1e-15)
     assert arm32.angles == pytest.approx(arm64.angles, rel=1e-15)
     torque_map = VirtualLinkMap(lengths64, 2)
+    # 0.1 + 0.2 rounds in float32 (Q's 0.3 - 0.5 does not): the summed angles show the cast
+    q32 = np.array([0.1, 0.2, 0.3], dtype=np.float32)
     for key, value in torque_map.diagnostics(q32).items():
-        np.testing.assert_allclose(value, torque_map.diagnostics(q64)[key], rtol=1e-15)
+        expected = torque_map.diagnostics(q32.astype(np.float64))[key]
+        np.testing.assert_allclose(value, expected, rtol=1e-15)
 
 
 def test_the_maps_matrix_broadcasts_over_two_batch_axes() -> None:

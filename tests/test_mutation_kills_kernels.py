@@ -1,8 +1,10 @@
 """The compiled tip-PI law's array layouts, by hand (docs/mutation.md).
 
 tests/test_compiled.py holds the kernels' torques to the numpy law; these pin what the
-torques do not show: the joint-position scratch in the state, the diagnostics row and
-an unknown kernel id.
+torques do not show: the joint-position scratch in the state, the diagnostics row,
+an unknown kernel id, and the views the kernels slice out of their arrays (numba does
+not bounds-check, so a view of the wrong length that starts at the right address runs as
+the right one when compiled; the kernels' Python source raises on it).
 """
 
 from __future__ import annotations
@@ -11,9 +13,10 @@ import numpy as np
 
 from vlctrl.arm.kinematics import joint_positions
 from vlctrl.control.base import CompiledLaw
-from vlctrl.control.kernels import tip_pi_law
+from vlctrl.control.kernels import tip_pi_law, virtual_link_map
+from vlctrl.control.null_space import Posture
 from vlctrl.control.pi import DiscretePI
-from vlctrl.control.tip_pi import STATE_HEADER, TipPIController
+from vlctrl.control.tip_pi import STATE_HEADER, JacobianTransposeMap, TipPIController
 from vlctrl.controller import VirtualLinkMap, reduce_chain
 from vlctrl.references.trajectories import make_trajectory
 
@@ -67,3 +70,34 @@ def test_an_unknown_kernel_gives_nan_torques() -> None:
     law.params[0] = 7.0
     tau, _ = step(law, np.zeros(2))
     assert np.isnan(tau).all()
+
+
+def test_the_kernels_python_source_gives_the_compiled_numbers() -> None:
+    pi = DiscretePI.from_gains(2.0, 8.0, 1e-3)
+    reference = make_trajectory("circle", {}, np.zeros(2))
+    posture = Posture(1.5, 0.25, np.array([0.1, 0.2, 0.3, 0.4]))
+    v_ref = np.array([0.1, -0.05])
+    p = joint_positions(LENGTHS, Q)
+    for split in (1, 3):
+        runs = []
+        for kernel in (virtual_link_map, virtual_link_map.py_func):
+            tau, diag = np.zeros(LENGTHS.shape[0]), np.zeros(4)
+            kernel(LENGTHS, split, p[:, 0].copy(), p[:, 1].copy(), 0.3, -0.2, tau, diag)
+            runs.append((tau, diag))
+        np.testing.assert_allclose(runs[1][0], runs[0][0], rtol=1e-12)
+        np.testing.assert_allclose(runs[1][1], runs[0][1], rtol=1e-12)
+    for torque_map in (VirtualLinkMap(LENGTHS, 2), JacobianTransposeMap(LENGTHS)):
+        for with_posture in (None, posture):
+            controller = TipPIController("test", torque_map, reference, pi, with_posture)
+            controller.reset(Q, QD)
+            law = controller.compiled()
+            assert law is not None
+            steps = []
+            for law_kernel in (tip_pi_law, tip_pi_law.py_func):
+                state = law.state.copy()
+                state[:2] = [1e-3, -2e-3]
+                tau, diag = np.zeros(LENGTHS.shape[0]), np.zeros(law.diagnostics_size)
+                law_kernel(law.params, state, v_ref, Q, QD, tau, diag)
+                steps.append((tau, diag, state))
+            for compiled, python in zip(*steps, strict=True):
+                np.testing.assert_allclose(python, compiled, rtol=1e-12, atol=1e-18)

@@ -185,7 +185,9 @@ def test_the_push_spans_end_exactly_a_tenth_of_a_step_out() -> None:
     dt, start, end = 0.1, 2.0, 2.5
     accumulator = MetricsAccumulator([(0.0, 9.0)], 1, dt, [(start, end)])
     edge = start - 0.5 - 0.1 * dt  # PRE_PUSH_S before the push, less the slack
-    assert accumulator.error_span(np.array([edge])).tolist() == [True]
+    # a window that starts after the edge, so that only the push asks for the error there
+    span = MetricsAccumulator([(4.0, 9.0)], 1, dt, [(start, end)])
+    assert span.error_span(np.array([edge - dt, edge, start])).tolist() == [False, True, True]
     slack = 0.1 * dt
     t = np.array([start - 0.5 - slack, start - slack, end + slack])
     error = np.zeros((1, 3, 2))

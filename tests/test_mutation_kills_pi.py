@@ -69,3 +69,15 @@ def test_an_unnormalised_discrete_tf_gives_the_same_gains(monkeypatch: pytest.Mo
     pi = DiscretePI.from_gains(2.0, 8.0, 0.25)
     assert pi.direct == pytest.approx(expected.direct, rel=1e-12)
     assert pi.integral_gain == pytest.approx(expected.integral_gain, rel=1e-12)
+
+
+@pytest.mark.parametrize("den", [[1.0, -0.5], [1.0, -1.0, 0.0]])
+def test_a_denominator_other_than_z_minus_one_is_refused(
+    monkeypatch: pytest.MonkeyPatch, den: list[float]
+) -> None:
+    # either a pole other than z = 1 or another order: the read-off of b0, b1 would be wrong
+    import control
+
+    monkeypatch.setattr(control, "c2d", lambda *args, **kwargs: control.tf([1.0, 0.0], den, 0.25))
+    with pytest.raises(ConfigError, match="unexpected discretised PI denominator"):
+        DiscretePI.from_gains(2.0, 8.0, 0.25)

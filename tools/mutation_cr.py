@@ -63,7 +63,8 @@ TARGETS = {
     "kernels": Target(
         "vlctrl/control/kernels.py",
         "numba.njit",
-        "tests/test_compiled.py -k 'kernel_torques or (compiled_loop_runs_the_same and paper)'",
+        "tests/test_compiled.py tests/test_mutation_kills_kernels.py"
+        " -k 'kernel_torques or (compiled_loop_runs_the_same and paper) or mutation_kills'",
         900.0,
     ),
     "trajectories": Target(

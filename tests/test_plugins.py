@@ -127,7 +127,7 @@ def test_bench_runs_an_outside_controller_beside_the_built_in_ones(
     config.write_text(
         f'controllers = ["virtual-link", "{PATH}"]\ntrajectories = ["circle"]\n'
         'arms = ["3-paper", "5-tapered"]\ngain_sets = ["paper", "tuned"]\n'
-        "duration = 0.2\nwindow = [0.05]\nconditions = [\"nominal\"]\nspeeds = [10.0]\n"
+        'duration = 0.2\nwindow = [0.05]\nconditions = ["nominal"]\nspeeds = [10.0]\n'
     )
     out = tmp_path / "b"
     code, _, err = run_cli(capsys, "bench", "--config", str(config), "--out", str(out))
@@ -153,6 +153,7 @@ def test_bench_runs_an_outside_controller_beside_the_built_in_ones(
     plain.write_text(
         'controllers = ["virtual-link"]\ntrajectories = ["circle"]\narms = ["3-paper"]\n'
         'gain_sets = ["tuned"]\nduration = 0.2\nwindow = [0.05]\n'
+        'conditions = ["nominal"]\nspeeds = [10.0]\n'
     )
     code, _, err = run_cli(
         capsys, "bench", "--config", str(plain), "--controller", PATH, "--out", str(tmp_path / "d")

@@ -1,6 +1,6 @@
 """Named gain sets, and what each controller's two main gains are.
 
-Every controller has two main gains, carried in `vlctrl.config.Gains` as
+Every controller has two main gains, carried in `vlctrl.scenario.specs.Gains` as
 ``kp`` (the first) and ``ki`` (the second), so that one tuning procedure
 (`vlctrl.studies.tuning`), one ``--kp/--ki`` pair of flags and one ``gains`` table in a
 scenario file serve them all. `GAIN_SPACES` says, per controller, what the two

@@ -17,7 +17,7 @@ serial arms and snake-like in-vivo manipulators are built (proximal links carry
 the distal ones), and unequal lengths exercise the general fold of the
 virtual-link reduction: eq. 15's zeta1 = zeta2 = theta3/2 holds only for equal
 links. Every arm starts with the paper's total bend spread over its joints
-(`vlctrl.config.default_initial_angles`), and every reference of the matrix
+(`vlctrl.scenario.specs.default_initial_angles`), and every reference of the matrix
 stays inside every arm's reach (checked by `vlctrl.sim.runner.prepare` for each
 run, and by tests/test_bench.py).
 

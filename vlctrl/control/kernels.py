@@ -21,7 +21,8 @@ Layouts (float64 arrays):
 - state: ``[x_x, x_y, e_x, e_y, px_0..px_N, py_0..py_N]``: the PI's integral
   state [m], the last tip-velocity error [m/s], joint-position scratch [m];
 - a diagnostics row: the PI output F [N], the integral before the step [m],
-  then the map's own (`TorqueMap.diagnostic_sizes`).
+  then the map's own (`TorqueMap.diagnostic_sizes`); written only when the
+  row passed in has room for it (an empty row: no diagnostics).
 """
 
 from __future__ import annotations
@@ -47,40 +48,39 @@ def virtual_link_map(lengths, split, px, py, fx, fy, tau, diag):  # pragma: no c
     """tau = S^T J_v^T F through the virtual 2-link arm (`vlctrl.controller.VirtualLinkMap`).
 
     px, py: joint positions p_0 (base) .. p_N (tip) [m]; F = (fx, fy) [N];
-    writes tau [N m] and diag = the virtual lengths [m] and angles [rad].
+    writes tau [N m] and, if ``diag`` has room, the virtual lengths [m] and
+    angles [rad] (an empty ``diag``: none, the trigonometry left out).
     """
     n = lengths.shape[0]
     # The virtual 2-link arm: link 1 spans real links 1..split, link 2 the rest (Steps I-IV);
-    # a folded run of links is the chord from its first joint to its end.
+    # a folded run of links is the chord w1 from its first joint to its end, w2 likewise.
     w1x, w1y = px[split], py[split]
     w2x, w2y = px[n] - px[split], py[n] - py[split]
-    l1 = np.sqrt(w1x * w1x + w1y * w1y)
-    lv = np.sqrt(w2x * w2x + w2y * w2y)
-    phi1 = np.arctan2(w1y, w1x)
-    phi2 = np.arctan2(w2y, w2x) - phi1
-    diag[0] = l1
-    diag[1] = lv
-    diag[2] = phi1
-    diag[3] = phi2
-    # Eq. (18) and tau_v = J_v^T F
-    mu13 = -l1 * np.sin(phi1) - lv * np.sin(phi1 + phi2)
-    mu14 = l1 * np.cos(phi1) + lv * np.cos(phi1 + phi2)
-    mu15 = -l1 * np.sin(phi1)
-    mu16 = l1 * np.cos(phi1)
-    tau_v1 = mu13 * fx + mu14 * fy
-    tau_v2 = (mu13 - mu15) * fx + (mu14 - mu16) * fy
+    if diag.shape[0] >= 4:
+        phi1 = np.arctan2(w1y, w1x)
+        diag[0] = np.sqrt(w1x * w1x + w1y * w1y)
+        diag[1] = np.sqrt(w2x * w2x + w2y * w2y)
+        diag[2] = phi1
+        diag[3] = np.arctan2(w2y, w2x) - phi1
+    # Eq. (18) without its angles: L1 (cos phi1, sin phi1) is w1 and Lv (cos, sin)(phi1 + phi2)
+    # is w2, so mu13 = -(w1y + w2y) = -py_N, mu14 = px_N, mu15 = -w1y, mu16 = w1x; then
+    # tau_v = J_v^T F: tau_v1 = mu13 fx + mu14 fy, tau_v2 = (mu13 - mu15) fx + (mu14 - mu16) fy.
+    tau_v1 = px[n] * fy - py[n] * fx
+    tau_v2 = w2x * fy - w2y * fx
+    l1_sq = w1x * w1x + w1y * w1y
+    lv_sq = w2x * w2x + w2y * w2y
     # Chain rule of the virtual angles (vlctrl.controller.virtual_angle_jacobian)
     for i in range(n):
         if i == 0:
             rate1 = 1.0
         elif i < split:
-            rate1 = (w1x * (px[split] - px[i]) + w1y * (py[split] - py[i])) / (l1 * l1)
+            rate1 = (w1x * (px[split] - px[i]) + w1y * (py[split] - py[i])) / l1_sq
         else:
             rate1 = 0.0
         if i <= split:
             rate2 = 1.0
         else:
-            rate2 = (w2x * (px[n] - px[i]) + w2y * (py[n] - py[i])) / (lv * lv)
+            rate2 = (w2x * (px[n] - px[i]) + w2y * (py[n] - py[i])) / lv_sq
         tau[i] = rate1 * tau_v1 + (rate2 - rate1) * tau_v2
 
 
@@ -122,8 +122,10 @@ def tip_pi_law(params, state, v_ref, q, qd, tau, diag):  # pragma: no cover - co
     """One control step of a tip-PI controller (layouts in the module docstring).
 
     v_ref: reference tip velocity [m/s]; q, qd: the joint state the controller
-    sees; tau: torques out [N m]; diag: the diagnostics row out. Advances the
-    integral state by ``step * e`` (0 for a PI whose integral MuJoCo integrates).
+    sees; tau: torques out [N m]; diag: the diagnostics row out, or an empty
+    array for none (the loops ask for the rows they record, and the map then
+    skips what only the diagnostics need). Advances the integral state by
+    ``step * e`` (0 for a PI whose integral MuJoCo integrates).
     """
     kernel = int(params[0])
     split = int(params[1])
@@ -152,10 +154,11 @@ def tip_pi_law(params, state, v_ref, q, qd, tau, diag):  # pragma: no cover - co
     ey = v_ref[1] - vy
     fx = direct * ex + integral_gain * state[0]
     fy = direct * ey + integral_gain * state[1]
-    diag[0] = fx
-    diag[1] = fy
-    diag[2] = state[0]
-    diag[3] = state[1]
+    if diag.shape[0] >= 4:
+        diag[0] = fx
+        diag[1] = fy
+        diag[2] = state[0]
+        diag[3] = state[1]
     state[2] = ex
     state[3] = ey
     state[0] += step * ex

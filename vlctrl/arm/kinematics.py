@@ -45,11 +45,20 @@ def joint_positions(lengths: ArrayLike, q: ArrayLike) -> FloatArray:
 
 
 def tip_position(lengths: ArrayLike, q: ArrayLike) -> FloatArray:
-    """Tip position [m], shape ``(..., 2)`` (eq. 2, last column)."""
+    """Tip position [m], shape ``(..., 2)`` (eq. 2, last column).
+
+    The links' terms are summed in order, base to tip (a running sum, whatever
+    N), as the compiled law sums them (`vlctrl.control.kernels.tip_pi_law`): a
+    batch's scores use the tips its compiled loop records, and a single run's
+    the tips computed here, to the same bits.
+    """
     lengths_ = np.asarray(lengths, dtype=float)
     phi = absolute_angles(q)
     return np.stack(
-        [np.sum(lengths_ * np.cos(phi), axis=-1), np.sum(lengths_ * np.sin(phi), axis=-1)],
+        [
+            (lengths_ * np.cos(phi)).cumsum(axis=-1)[..., -1],
+            (lengths_ * np.sin(phi)).cumsum(axis=-1)[..., -1],
+        ],
         axis=-1,
     )
 

@@ -57,6 +57,7 @@ from numpy.typing import NDArray
 from vlctrl.arm.kinematics import tip_position
 from vlctrl.arm.model import MJ_MAXVAL
 from vlctrl.control.base import CompiledLaw, Controller
+from vlctrl.control.tip_pi import PARAMS_HEADER
 from vlctrl.errors import ConfigError
 from vlctrl.results.metrics import CHUNK_STEPS, Metrics, MetricsAccumulator
 from vlctrl.scenario.specs import Scenario
@@ -256,8 +257,17 @@ class _Shard:
         self.q_rec = np.zeros((arms, chunk, links))
         self.qd_rec = np.zeros((arms, chunk, links))
         self.tau_rec = np.zeros((arms, chunk, links))
-        self.diag = None if laws is None else np.zeros((arms, chunk, laws[0].diagnostics_size))
+        # Nothing reads a batch's diagnostics: the laws write none (a row for the loop's type).
+        self.diag = None if laws is None else np.zeros((arms, 1, laws[0].diagnostics_size))
         self.v_ref = np.zeros((arms, chunk, 2))
+        # The tip positions the compiled loop records for the scores, if its laws' lengths are
+        # the arms' (they are each arm's own); otherwise numpy's `tip_position` of q_rec.
+        self.tip_rec: FloatArray | None = None
+        if laws is not None and all(
+            np.array_equal(law.params[PARAMS_HEADER : PARAMS_HEADER + links], lengths)
+            for law, lengths in zip(laws, self.lengths[:, 0], strict=True)
+        ):
+            self.tip_rec = np.zeros((arms, chunk, 2))
         self.cancelled = False
 
     def run(self) -> None:
@@ -287,8 +297,9 @@ class _Shard:
         done = 0
         while done < rows:
             done, warned = self.arms.run_rows(
-                done, rows, t, self.v_ref, self.q_rec, self.qd_rec, self.tau_rec, self.diag, first
-            )
+                done, rows, t, self.v_ref, self.q_rec, self.qd_rec, self.tau_rec, self.diag, first,
+                tip_rec=self.tip_rec,
+            )  # fmt: skip
             if warned:
                 self.on_warning(done - 1)
             elif done < rows:  # no arm is left
@@ -335,7 +346,12 @@ class _Shard:
             error = np.zeros((self.arms.arms, rows, 2))
             span = slice(int(scored[0]), int(scored[-1]) + 1)
             positions = np.stack([p.reference.position(t[span]) for p in self.prepared])
-            error[:, span] = positions - tip_position(self.lengths, self.q_rec[:, span])
+            tips = (
+                tip_position(self.lengths, self.q_rec[:, span])
+                if self.tip_rec is None
+                else self.tip_rec[:, span]
+            )
+            error[:, span] = positions - tips
         self.scores.add(t, error, self.tau_rec[:, :rows], valid_rows)
 
     def metrics(self, b: int, wall_time_s: float) -> Metrics:

@@ -51,6 +51,7 @@ from numpy.typing import NDArray
 
 from vlctrl.arm.model import MJ_MAXVAL
 from vlctrl.control.kernels import tip_pi_law
+from vlctrl.control.tip_pi import PARAMS_HEADER, STATE_HEADER
 from vlctrl.jit import drop_stale_cache
 
 __all__ = [
@@ -135,6 +136,21 @@ _CONTEXT_SIZE = 27
 
 
 @numba.njit(cache=True, nogil=True)
+def _tip_position(params, q, tip):  # pragma: no cover - compiled
+    """The tip [m] at joint angles q, from a law's link lengths, as `tip_pi_law` sums it."""
+    n = q.shape[0]
+    angle = 0.0
+    x = 0.0
+    y = 0.0
+    for i in range(n):
+        angle += q[i]
+        x += params[PARAMS_HEADER + i] * np.cos(angle)
+        y += params[PARAMS_HEADER + i] * np.sin(angle)
+    tip[0] = x
+    tip[1] = y
+
+
+@numba.njit(cache=True, nogil=True)
 def run_law_rows(  # pragma: no cover - compiled
     params,
     state,
@@ -170,6 +186,8 @@ def run_law_rows(  # pragma: no cover - compiled
     pushes,
     tip_body,
     xfrc,
+    diag_every,
+    tip_rec,
 ):
     """Rows ``first``..``last``-1 for every active arm: the law, then ``substeps`` mj_steps.
 
@@ -178,7 +196,13 @@ def run_law_rows(  # pragma: no cover - compiled
     ``v_ref[b, j]`` the reference tip velocity of row j [m/s], the records
     ``q_rec``, ``qd_rec``, ``tau_rec`` ``(B, rows, N)`` and ``diag_rec``
     ``(B, rows, D)``, and ``t[j]`` the row's time [s]; ``warnings`` is MuJoCo's
-    warning counters.
+    warning counters. The law's diagnostics are written only in the rows j
+    that are a multiple of ``diag_every`` (0: in none; the other rows of
+    ``diag_rec`` are left as they were), which are the rows a recorder reads.
+    ``tip_rec`` ``(B, rows, 2)``, if it has rows, gets each arm's tip position
+    [m] at the recorded state, computed as `vlctrl.arm.kinematics.tip_position`
+    computes it (the running sums of eq. 2): the law's own joint positions when
+    it saw the true state, for the batch's scores.
 
     What the controller sees (`vlctrl.sim.disturbances`): the state
     ``delays[b]`` steps back, kept in the ring ``history[b]`` ``(W, 2N)``
@@ -213,6 +237,9 @@ def run_law_rows(  # pragma: no cover - compiled
     continuous = context.shape[0] > 0
     noisy = noise_q.shape[1] > 0
     window = history.shape[1]
+    tips = tip_rec.shape[1] > 0
+    seen_is_true = window == 1 and not noisy  # the law's joint positions are the true ones
+    no_diag = np.empty(0)
     for j in range(first, last):
         running = 0
         step = row0 + j
@@ -242,10 +269,18 @@ def run_law_rows(  # pragma: no cover - compiled
             if continuous:
                 state[b, 0] = act[b, 0]
                 state[b, 1] = act[b, 1]
+            recorded = diag_every > 0 and j % diag_every == 0
+            law_state = state[b]
             tip_pi_law(
-                params[b], state[b], v_ref[b, j], view[:links], view[links:], tau_rec[b, j],
-                diag_rec[b, j],
+                params[b], law_state, v_ref[b, j], view[:links], view[links:], tau_rec[b, j],
+                diag_rec[b, j] if recorded else no_diag,
             )  # fmt: skip
+            if tips:
+                if seen_is_true:  # p_N of the law's scratch (`tip_pi_law`'s state layout)
+                    tip_rec[b, j, 0] = law_state[STATE_HEADER + links]
+                    tip_rec[b, j, 1] = law_state[STATE_HEADER + 2 * links + 1]
+                else:
+                    _tip_position(params[b], qpos[b], tip_rec[b, j])
             total = 0.0
             huge = False
             for i in range(links):
@@ -364,8 +399,9 @@ def control_callback(model_ptr, data_ptr):  # pragma: no cover - compiled, calle
         law_state[0] = act[b, 0]
         law_state[1] = act[b, 1]
         tip_pi_law(
-            params[b], law_state, v_ref[b, index], view[:links], view[links:], tau[b], diag[b]
-        )
+            params[b], law_state, v_ref[b, index], view[:links], view[links:], tau[b],
+            diag[b, :0],
+        )  # fmt: skip: no diagnostics (nothing reads them at a stage)
         for i in range(links):
             ctrl[b, i] = tau[b, i]
         ctrl[b, links] = law_state[2]  # the integrators' act' = the tip-velocity error

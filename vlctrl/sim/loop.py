@@ -159,6 +159,7 @@ class ArmSet:
         self.references = references
         self.context: Any = None  # the compiled callback's CallbackContext
         self._no_context = np.zeros(0)
+        self._no_tips = np.zeros((arms, 0, 2))
         if self.continuous and self.delays.any():
             raise ValueError("a delay needs a sampled controller, not the continuous PI")
         if self.continuous and laws is not None:
@@ -218,6 +219,9 @@ class ArmSet:
         tau_rec: FloatArray,
         diag_rec: FloatArray | None,
         row0: int = 0,
+        *,
+        diag_every: int = 0,
+        tip_rec: FloatArray | None = None,
     ) -> tuple[int, bool]:
         """Step rows ``first``..``last``-1, recording each arm's state and torque.
 
@@ -229,6 +233,10 @@ class ArmSet:
             q_rec, qd_rec, tau_rec: Records, ``(B, rows, N)``.
             diag_rec: The compiled laws' diagnostics rows ``(B, rows, D)``.
             row0: The run's step of row 0 of these arrays (a batch's chunk start).
+            diag_every: The compiled laws write their diagnostics only in the rows
+                that are a multiple of it (the rows a recorder reads); 0: in none.
+            tip_rec: For the compiled loop, each arm's tip position at every
+                recorded row [m], ``(B, rows, 2)`` (as `tip_position` gives it), or None.
 
         Returns:
             ``(rows done, warned)``: see `vlctrl.sim.compiled.run_law_rows`.
@@ -276,6 +284,8 @@ class ArmSet:
             self.pushes,
             self.tip_body,
             self.xfrc,
+            diag_every,
+            self._no_tips if tip_rec is None else tip_rec,
         )
         return int(done), bool(warned)
 
@@ -573,7 +583,9 @@ def _run(
         last = min(steps, (first // stride + 1) * stride)
         if due and law is None:  # a controller's diagnostics are read right after their row
             last = first + 1
-        done, warned = arms.run_rows(first, last, buffers.t, v_ref, q_rec, qd_rec, tau_rec, diag)
+        done, warned = arms.run_rows(
+            first, last, buffers.t, v_ref, q_rec, qd_rec, tau_rec, diag, diag_every=stride
+        )
         buffers.done = done
         if first < done and due:
             diagnostics = (

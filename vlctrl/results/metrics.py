@@ -195,6 +195,21 @@ def tip_error(recording: Recording, lengths: ArrayLike, reference: Trajectory) -
     return reference.position(recording.t) - tip_position(lengths, recording.q)
 
 
+def _add_max_and_squares(
+    peak: FloatArray, sumsq: FloatArray, values: FloatArray, counted: NDArray[np.bool_]
+) -> tuple[FloatArray, FloatArray]:
+    """``peak`` = max(peak, |x|) and ``sumsq`` += x^2 over the counted steps of each arm.
+
+    ``values`` ``(B, K, C)``, ``counted`` ``(K, B, 1)``; ``peak``, ``sumsq`` ``(B, C)``.
+    """
+    steps_first = np.ascontiguousarray(np.moveaxis(values, 1, 0))  # (K, B, C)
+    with np.errstate(over="ignore", invalid="ignore"):  # in steps no arm counts
+        magnitude = np.where(counted, np.abs(steps_first), 0.0)
+        square = np.where(counted, steps_first * steps_first, 0.0)
+    # np.maximum keeps a NaN once seen, as a max over the whole run would
+    return np.maximum(peak, magnitude.max(axis=0)), sumsq + square.sum(axis=0)
+
+
 class MetricsAccumulator:
     """Running per-arm scores, fed a chunk of steps at a time.
 
@@ -257,25 +272,31 @@ class MetricsAccumulator:
             tau: Applied torques [N m], ``(B, K, N)``, or None (a log without them).
             rows: Valid steps of the chunk per arm, ``(B,)``.
         """
-        in_window = self.in_window(t)
-        for b, count in enumerate(np.asarray(rows, dtype=np.int64).tolist()):
-            if count <= 0:
-                continue
-            self.steps[b] += count
-            mask = in_window[b, :count]
-            push = self.pushes[b]
-            if error is not None and push is not None:
-                self._add_push(b, np.asarray(t)[:count], np.asarray(error)[b, :count], push)
-            if error is not None and mask.any():
-                scored = np.asarray(error)[b, :count][mask]  # (M, 2), contiguous
-                # np.maximum keeps a NaN once seen, as a max over the whole run would
-                self.error_max[b] = np.maximum(self.error_max[b], np.max(np.abs(scored), axis=0))
-                self.error_sumsq[b] += np.sum(scored * scored, axis=0)
-                self.window_count[b] += scored.shape[0]
-            if tau is not None:
-                applied = np.asarray(tau)[b, :count]
-                self.tau_max[b] = np.maximum(self.tau_max[b], np.max(np.abs(applied), axis=0))
-                self.tau_sumsq[b] += np.sum(applied * applied, axis=0)
+        counts = np.asarray(rows, dtype=np.int64)
+        t_ = np.asarray(t)
+        # All arms at once, steps first: ``(K, B, .)`` arrays, reduced over the steps in order
+        # (numpy sums along the outer axis term by term), a step outside an arm's valid rows
+        # or its window counting as 0, which leaves a running max of |x| and a sum of squares
+        # exactly as they were: an arm's scores are those of its own steps alone.
+        valid = np.arange(t_.shape[0])[:, None] < counts  # (K, B)
+        self.steps += np.maximum(counts, 0)
+        if error is not None:
+            error_ = np.asarray(error)
+            for b in np.flatnonzero(counts > 0).tolist():
+                push = self.pushes[b]
+                if push is not None:
+                    count = int(counts[b])
+                    self._add_push(b, t_[:count], error_[b, :count], push)
+            scored = (self.in_window(t_).T & valid)[..., None]  # (K, B, 1)
+            if scored.any():
+                self.error_max, self.error_sumsq = _add_max_and_squares(
+                    self.error_max, self.error_sumsq, error_, scored
+                )
+                self.window_count += scored[..., 0].sum(axis=0)
+        if tau is not None and valid.any():
+            self.tau_max, self.tau_sumsq = _add_max_and_squares(
+                self.tau_max, self.tau_sumsq, np.asarray(tau), valid[..., None]
+            )
 
     def _add_push(
         self, b: int, t: FloatArray, error: FloatArray, push: tuple[float, float]

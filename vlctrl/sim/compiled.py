@@ -398,10 +398,10 @@ def control_callback(model_ptr, data_ptr):  # pragma: no cover - compiled, calle
         law_state = state[b]
         law_state[0] = act[b, 0]
         law_state[1] = act[b, 1]
+        stage_diag = diag[b, :0]  # no diagnostics: nothing reads them at a stage
         tip_pi_law(
-            params[b], law_state, v_ref[b, index], view[:links], view[links:], tau[b],
-            diag[b, :0],
-        )  # fmt: skip: no diagnostics (nothing reads them at a stage)
+            params[b], law_state, v_ref[b, index], view[:links], view[links:], tau[b], stage_diag
+        )
         for i in range(links):
             ctrl[b, i] = tau[b, i]
         ctrl[b, links] = law_state[2]  # the integrators' act' = the tip-velocity error

@@ -297,3 +297,49 @@ def test_a_forked_worker_gets_pythons_own_handlers_back() -> None:
         worker.start()
         worker.join(timeout=60)
         assert queue.get(timeout=60) is True
+
+
+@in_main_thread
+def test_a_signal_while_numba_compiles_is_held_until_the_compiled_call_returns(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # numba compiles a kernel on its first call and writes its cache through llvmlite's ctypes
+    # callbacks, where a KeyboardInterrupt is printed as an ignored exception and lost (seen on
+    # a fresh clone's cold cache). The loop holds signals around its compiled call instead.
+    from helpers import short_scenario
+
+    from vlctrl import interrupts
+    from vlctrl.sim import compiled, loop
+    from vlctrl.sim.runner import prepare, run_prepared
+
+    original = compiled.run_law_rows
+    calls = {"n": 0, "raised_inside": False}
+
+    def compiling(*args: Any) -> Any:
+        calls["n"] += 1
+        if calls["n"] == 2:  # mid-run: as if a Ctrl-C came while the kernel compiled
+            try:
+                signal.raise_signal(signal.SIGINT)
+            except KeyboardInterrupt:
+                calls["raised_inside"] = True
+                raise
+        return original(*args)
+
+    monkeypatch.setattr(compiled, "run_law_rows", compiling)
+    prepared = prepare(short_scenario(sim={"duration": 0.3, "window": [0.1]}))
+    with interrupts.handle_signals(), pytest.raises(KeyboardInterrupt):
+        run_prepared(prepared, recorders=[_EveryRow()])
+    assert calls["n"] == 2 and not calls["raised_inside"]
+    assert loop.compiled_loop_enabled()
+
+
+class _EveryRow:
+    """A recorder that makes the compiled loop return to Python every 100 rows."""
+
+    every = 100
+
+    def record(self, sample: Any) -> None:
+        pass
+
+    def finish(self, recording: Any) -> None:
+        pass

@@ -44,6 +44,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from vlctrl import interrupts
 from vlctrl.arm.model import MJ_MAXVAL, reset_to_initial
 from vlctrl.control.base import CompiledLaw, Controller
 from vlctrl.references.trajectories import Trajectory
@@ -81,9 +82,24 @@ def compiled_loop_enabled() -> bool:
     """
     if os.environ.get("VLCTRL_NO_COMPILED", "") not in ("", "0"):
         return False
-    from vlctrl.sim.compiled import compiled_loop_available  # numba, only when it can run
+    with _compiling():
+        from vlctrl.sim.compiled import compiled_loop_available  # numba, only when it can run
 
-    return compiled_loop_available()
+        return compiled_loop_available()
+
+
+def _compiling() -> contextlib.AbstractContextManager[None]:
+    """Hold Ctrl-C and SIGTERM (main thread) while numba may compile or load its cache.
+
+    numba compiles a kernel on its first call and writes its cache through
+    llvmlite's ctypes callbacks: a KeyboardInterrupt raised inside one would be
+    printed as an ignored exception, with a traceback, and lost. Held, it is
+    raised when the call returns, where it would have been raised anyway (a
+    signal cannot interrupt compiled code).
+    """
+    if threading.current_thread() is threading.main_thread():
+        return interrupts.deferred()
+    return contextlib.nullcontext()
 
 
 def divergence_reason(kind: str, t: float, warnings: Sequence[str] = ()) -> str:
@@ -249,44 +265,45 @@ class ArmSet:
         if self.context is not None and last > first:
             self._stage_references(first, last, t)
             self.context.set_noise(first, *noise)
-        done, warned = run_law_rows(
-            self.params,
-            self.state,
-            self.model._address,
-            self.data._address,
-            self.qpos,
-            self.qvel,
-            self.ctrl,
-            self.warnings,
-            v_ref,
-            first,
-            last,
-            self.substeps,
-            self.active,
-            self.stop_row,
-            self.redo,
-            self.isolate,
-            self.initial,
-            q_rec,
-            qd_rec,
-            tau_rec,
-            diag_rec,
-            self.act,
-            self._no_context if self.context is None else self.context.array,
-            t,
-            self.seen,
-            row0,
-            self.delays,
-            self.history,
-            noise[0],
-            noise[1],
-            self.limits,
-            self.pushes,
-            self.tip_body,
-            self.xfrc,
-            diag_every,
-            self._no_tips if tip_rec is None else tip_rec,
-        )
+        with _compiling():
+            done, warned = run_law_rows(
+                self.params,
+                self.state,
+                self.model._address,
+                self.data._address,
+                self.qpos,
+                self.qvel,
+                self.ctrl,
+                self.warnings,
+                v_ref,
+                first,
+                last,
+                self.substeps,
+                self.active,
+                self.stop_row,
+                self.redo,
+                self.isolate,
+                self.initial,
+                q_rec,
+                qd_rec,
+                tau_rec,
+                diag_rec,
+                self.act,
+                self._no_context if self.context is None else self.context.array,
+                t,
+                self.seen,
+                row0,
+                self.delays,
+                self.history,
+                noise[0],
+                noise[1],
+                self.limits,
+                self.pushes,
+                self.tip_body,
+                self.xfrc,
+                diag_every,
+                self._no_tips if tip_rec is None else tip_rec,
+            )
         return int(done), bool(warned)
 
     def _noise(self, step: int, rows: int) -> tuple[FloatArray, FloatArray]:

@@ -246,14 +246,7 @@ def torque_sweeps(records: Sequence[Record], trajectory: str, arm: str) -> list[
             and (t := peak_torque(record)) is not None
         ]
         if len(points) >= 2:
-            out.append(
-                Series(
-                    controller,
-                    gain_set,
-                    tuple(p[0] for p in points),
-                    tuple(p[1] for p in points),
-                )
-            )
+            out.append(Series.from_points(controller, gain_set, points))
     return out
 
 

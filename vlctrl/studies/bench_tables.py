@@ -116,6 +116,13 @@ class Series:
     x: tuple[float, ...]
     error_mm: tuple[float, ...]
 
+    @classmethod
+    def from_points(
+        cls, controller: str, gain_set: str, points: Sequence[tuple[float, float]]
+    ) -> Series:
+        """The line through ``points``, each (x, max |e| [mm])."""
+        return cls(controller, gain_set, tuple(p[0] for p in points), tuple(p[1] for p in points))
+
 
 @dataclass(frozen=True)
 class Degradation:
@@ -179,14 +186,7 @@ def speed_series(
             if record.get("status") == "completed" and (e := error_mm(record)) is not None
         ]
         if points:
-            out.append(
-                Series(
-                    controller,
-                    gain_set,
-                    tuple(p[0] for p in points),
-                    tuple(p[1] for p in points),
-                )
-            )
+            out.append(Series.from_points(controller, gain_set, points))
     return out
 
 

@@ -312,6 +312,7 @@ def _execute(
     outcome = _Outcome()
     final = _FinalRecording()
     log: McapRecorder | None = None
+    scored: Metrics | None = None  # final.recording's metrics, once scored
     inputs_written = False
     try:
         # What runs is written first: whatever happens next, the directory says what it was.
@@ -325,9 +326,11 @@ def _execute(
             final.every = log.every
             recorders.append(log)
         run_prepared(prepared, recorders=recorders, compiled=compiled)
-        if draw_figures and final.recording is not None:
-            result = RunResult(prepared, final.recording, score(prepared, final.recording))
-            figures.write_run_figures(out, result, svg=svg)
+        if final.recording is not None:
+            scored = score(prepared, final.recording)
+            if draw_figures:
+                result = RunResult(prepared, final.recording, scored)
+                figures.write_run_figures(out, result, svg=svg)
     except BaseException as exc:  # finished below, then reported (or raised again: a bug)
         if not inputs_written and not isinstance(exc, KeyboardInterrupt):
             raise  # nothing has run: there is nothing to finish
@@ -336,7 +339,7 @@ def _execute(
     with interrupts.finishing():
         recording = final.recording or _not_started(prepared, outcome.stopped)
         log = _finish_log(out, prepared, log, rate, recording, outcome)
-        metrics = _final_metrics(prepared, recording, log, outcome)
+        metrics = _final_metrics(scored or score(prepared, recording), recording, log, outcome)
         try:
             outcome.record = write_metrics(out, prepared, metrics)
         except VlctrlError as exc:
@@ -389,16 +392,13 @@ def _finish_log(
 
 
 def _final_metrics(
-    prepared: Prepared, recording: Recording, log: McapRecorder | None, outcome: _Outcome
+    metrics: Metrics, recording: Recording, log: McapRecorder | None, outcome: _Outcome
 ) -> Metrics:
-    """The run's metrics, with a status that says so if a product is missing.
+    """``recording``'s ``metrics``, with a status that says so if a product is missing.
 
     ``completed`` is only written for a run whose loop completed and whose log
     and figures were all written.
     """
-    from vlctrl.sim.runner import score
-
-    metrics = score(prepared, recording)
     status, reason = metrics.status, metrics.reason
     stopped = outcome.stopped
     if status == "interrupted" and isinstance(stopped, KeyboardInterrupt) and recording.steps:

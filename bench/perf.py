@@ -7,7 +7,7 @@ dt = 1e-4 s, the default RK4 integrator unless a row says otherwise):
   and MuJoCo's own loop in C (``mj_step(model, data, nstep)``) for scale;
 - ``closed loop``: `vlctrl.sim.loop.run_closed_loop` with the virtual-link
   controller (the compiled loop, what ``vlctrl run`` uses), its wall time
-  over its steps [us/step], and its ratio to ``bare`` (goal <= 1.5);
+  over its steps [us/step], and its ratio to ``bare`` (goal <= 1.0);
 - ``+ MCAP log``: the same run with `vlctrl.results.mcap.McapRecorder` at the
   default rate, recorder construction to finished file, and its ratio to the
   run without it;
@@ -16,8 +16,9 @@ dt = 1e-4 s, the default RK4 integrator unless a row says otherwise):
 - ``batched``: `vlctrl.sim.batch.run_batch` on ``--arms`` arms (each its own
   gains) on both threads, controlled arm-steps per second of its loop, and
   ``bare batched``: the same combined models stepped by ``mj_step`` alone on
-  as many threads (goal: >= 1e6 arm-steps/s, about 40 % of bare); for RK4 and
-  for Euler;
+  as many threads (goal: the controlled batch at >= 0.85 of it), straight
+  arms at rest as in earlier runs, and ``bare, moving``: the arms from their
+  initial angles under a constant torque; for RK4 and for Euler;
 - ``sweep``: `vlctrl.studies.sweep.run_many` of ``--sweep`` such scenarios on the
   local executor with as many workers, end to end (process pool, prepare,
   batches), in arm-steps per second and against running them one by one in
@@ -256,11 +257,28 @@ def batched_arm_steps_per_s(prepared: list[Prepared], threads: int, check: bool 
     return len(prepared) * prepared[0].scenario.sim.steps / loop
 
 
-def bare_batched_arm_steps_per_s(prepared: list[Prepared], threads: int) -> float:
-    """The combined models of `run_batch`'s shards stepped by ``mj_step`` alone, one thread each."""
+MOVING_TORQUE_NM = 0.01  # on every joint of the "moving" bare batch (the arms spin up)
+
+
+def bare_batched_arm_steps_per_s(
+    prepared: list[Prepared], threads: int, *, moving: bool = False
+) -> float:
+    """The combined models of `run_batch`'s shards stepped by ``mj_step`` alone, one thread each.
+
+    ``moving=False``: fresh MjData, i.e. every arm straight (all angles 0) and
+    at rest, no torque; the row as earlier runs measured it. ``moving=True``:
+    every arm from its scenario's initial angles, as the controlled batch
+    starts, under `MOVING_TORQUE_NM` on every joint, so that the arms move as
+    the controlled ones do (MuJoCo steps straight arms at rest measurably
+    cheaper: its trigonometry of zero angles is cheaper, see docs/performance.md).
+    """
     parts = np.array_split(np.arange(len(prepared)), threads)
     models = [combined_model([prepared[b].mjcf for b in part]) for part in parts]
     datas = [mujoco.MjData(m) for m in models]
+    if moving:
+        for part, data in zip(parts, datas, strict=True):
+            data.qpos[:] = np.concatenate([prepared[b].model.key_qpos[0] for b in part])
+            data.ctrl[:] = MOVING_TORQUE_NM
     steps = prepared[0].scenario.sim.steps
 
     def step(index: int) -> None:
@@ -282,15 +300,19 @@ def batch_rows(arms: list[Prepared], threads: int, repeats: int) -> dict[str, fl
     same load on a shared machine; the ratio is the median of the ratios.
     """
     run_batch(arms[:1])  # compile or load the kernels
-    controlled, bare, ratios = [], [], []
+    controlled, bare, ratios, moving, moving_ratios = [], [], [], [], []
     for _ in range(repeats):
         controlled.append(batched_arm_steps_per_s(arms, threads))
         bare.append(bare_batched_arm_steps_per_s(arms, threads))
+        moving.append(bare_batched_arm_steps_per_s(arms, threads, moving=True))
         ratios.append(controlled[-1] / bare[-1])
+        moving_ratios.append(controlled[-1] / moving[-1])
     return {
         "controlled_arm_steps_per_s": statistics.median(controlled),
         "bare_arm_steps_per_s": statistics.median(bare),
         "controlled_over_bare": statistics.median(ratios),
+        "bare_moving_arm_steps_per_s": statistics.median(moving),
+        "controlled_over_bare_moving": statistics.median(moving_ratios),
     }
 
 
@@ -475,7 +497,7 @@ def print_table(r: dict[str, Any]) -> None:
     )
     print(
         f"  closed loop, virtual-link (compiled)  {r['closed_loop_us_per_step']:8.2f}"
-        f"   {r['closed_loop_over_bare']:.2f} x bare (goal <= 1.5), "
+        f"   {r['closed_loop_over_bare']:.2f} x bare (goal <= 1.0), "
         f"{r['closed_loop_over_bare_c_loop']:.2f} x the C loop"
     )
     logged, ratio = r["logged_us_per_step"], r["logging_over_no_logging"]
@@ -493,9 +515,12 @@ def print_table(r: dict[str, Any]) -> None:
         print(
             f"  {integrator:5s} controlled (virtual-link)   "
             f"{row['controlled_arm_steps_per_s']:11.3g}"
-            f"   {row['controlled_over_bare']:.2f} (goal 1e6 arm-steps/s)"
+            f"   {row['controlled_over_bare']:.2f} (goal >= 0.85), "
+            f"{row['controlled_over_bare_moving']:.2f} of the moving arms"
         )
         print(f"  {integrator:5s} bare batched physics       {row['bare_arm_steps_per_s']:11.3g}")
+        moving = row["bare_moving_arm_steps_per_s"]
+        print(f"  {integrator:5s} bare, the arms moving      {moving:11.3g}")
     w = r["sweep"]
     print(
         f"\nsweep: run_many of {w['scenarios']} RK4 scenarios, local executor, "

@@ -16,7 +16,7 @@ from vlctrl.control.base import Controller
 from vlctrl.errors import ConfigError
 from vlctrl.results.metrics import Metrics, compute_metrics
 from vlctrl.scenario.specs import Scenario
-from vlctrl.sim.batch import CHUNK_STEPS, batch_key, combined_model, run_batch
+from vlctrl.sim.batch import CHUNK_STEPS, _Shard, batch_key, combined_model, run_batch
 from vlctrl.sim.loop import run_closed_loop
 from vlctrl.sim.runner import Prepared, prepare, run_scenario
 
@@ -276,3 +276,15 @@ def test_scenarios_that_cannot_share_a_model_are_refused() -> None:
     with pytest.raises(ConfigError, match="batch_key"):
         run_batch([prepare(a), prepare(b)])
     assert run_batch([]) == []
+
+
+def test_arms_on_one_path_share_its_evaluation_and_others_do_not() -> None:
+    """The paper and stiff arms track one circle: one evaluation; the eight and knot their own."""
+    prepared = [prepare(s) for s in _scenarios()]
+    for p in prepared:
+        p.controller.reset(np.zeros(3), np.zeros(3))
+    laws = [p.controller.compiled() for p in prepared]
+    shard = _Shard(prepared, [law for law in laws if law is not None])
+    assert len(shard.arms.laws or []) == len(prepared)
+    groups = sorted(group.tolist() for _, group in shard.reference_groups)
+    assert groups == [[0, 1], [2], [3]]

@@ -2,9 +2,9 @@
 
 tests/test_compiled.py holds the kernels' torques to the numpy law; these pin what the
 torques do not show: the joint-position scratch in the state, the diagnostics row,
-an unknown kernel id, and the views the kernels slice out of their arrays (numba does
-not bounds-check, so a view of the wrong length that starts at the right address runs as
-the right one when compiled; the kernels' Python source raises on it).
+an unknown kernel id, and the layouts the kernels index their arrays by (numba does
+not bounds-check, so an index past an array's end runs when compiled; the kernels'
+Python source raises on it).
 """
 
 from __future__ import annotations
@@ -16,7 +16,12 @@ from vlctrl.control.base import CompiledLaw
 from vlctrl.control.kernels import tip_pi_law, virtual_link_map
 from vlctrl.control.null_space import Posture
 from vlctrl.control.pi import DiscretePI
-from vlctrl.control.tip_pi import STATE_HEADER, JacobianTransposeMap, TipPIController
+from vlctrl.control.tip_pi import (
+    PARAMS_HEADER,
+    STATE_HEADER,
+    JacobianTransposeMap,
+    TipPIController,
+)
 from vlctrl.controller import VirtualLinkMap, reduce_chain
 from vlctrl.references.trajectories import make_trajectory
 
@@ -78,11 +83,15 @@ def test_the_kernels_python_source_gives_the_compiled_numbers() -> None:
     posture = Posture(1.5, 0.25, np.array([0.1, 0.2, 0.3, 0.4]))
     v_ref = np.array([0.1, -0.05])
     p = joint_positions(LENGTHS, Q)
+    n = LENGTHS.shape[0]
     for split in (1, 3):
         runs = []
         for kernel in (virtual_link_map, virtual_link_map.py_func):
-            tau, diag = np.zeros(LENGTHS.shape[0]), np.zeros(4)
-            kernel(LENGTHS, split, p[:, 0].copy(), p[:, 1].copy(), 0.3, -0.2, tau, diag)
+            params = np.concatenate([np.zeros(PARAMS_HEADER), LENGTHS, np.zeros(n)])
+            state = np.concatenate([np.zeros(STATE_HEADER), p[:, 0], p[:, 1]])
+            tau, diag = np.zeros(n), np.zeros(6)
+            kernel(params, state, n, split, 0.3, -0.2, tau, diag, 2)
+            assert not diag[:2].any()  # the map writes its diagnostics from d0 on
             runs.append((tau, diag))
         np.testing.assert_allclose(runs[1][0], runs[0][0], rtol=1e-12)
         np.testing.assert_allclose(runs[1][1], runs[0][1], rtol=1e-12)

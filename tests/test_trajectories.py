@@ -9,7 +9,12 @@ import numpy as np
 import pytest
 
 from vlctrl.errors import ConfigError, UnreachableReferenceError
-from vlctrl.references.trajectories import check_reachable, make_trajectory
+from vlctrl.references.trajectories import (
+    Sinusoid,
+    SinusoidTrajectory,
+    check_reachable,
+    make_trajectory,
+)
 
 START = np.array([0.0193, 0.1097])
 CASES = [
@@ -186,3 +191,34 @@ def test_a_run_longer_than_the_csv_is_refused(tmp_path: Path) -> None:
     trajectory = make_trajectory("csv", {"path": str(write_csv(tmp_path / "s.csv", rows))}, START)
     with pytest.raises(ConfigError, match="ends at 3 s but the run lasts 5 s"):
         check_reachable(trajectory, [0.044] * 3, 5.0, 1e-3)
+
+
+def test_references_that_give_the_same_numbers_share_an_evaluation_key(tmp_path: Path) -> None:
+    """A batch evaluates arms with equal keys once (vlctrl.sim.batch): equal keys, equal bits."""
+    t = np.arange(3000) * 1e-4
+    circle = make_trajectory("circle", {}, START)
+    again = make_trajectory("circle", {}, START.copy())
+    assert circle is not again and circle.evaluation_key() == again.evaluation_key()
+    for a, b in ((circle.position, again.position), (circle.velocity, again.velocity)):
+        assert np.array_equal(a(t), b(t))
+    others = [
+        make_trajectory("circle", {"amplitude": 0.0100001}, START),
+        make_trajectory("circle", {}, START + np.array([1e-9, 0.0])),
+        make_trajectory("circle", {"omega": 10.0000001}, START),
+        make_trajectory("eight", {}, START),
+        make_trajectory("knot", {}, START),
+    ]
+    assert isinstance(circle, SinusoidTrajectory)
+    x_terms, y_terms = circle.terms
+    shifted = [Sinusoid(term.amplitude, term.omega, term.phase + 1e-12) for term in y_terms]
+    others.append(SinusoidTrajectory("circle", (0.0, 0.0), x_terms, tuple(shifted), {}))
+    others.append(SinusoidTrajectory("circle", (0.0, 0.0), x_terms, y_terms, {}))
+    louder = [Sinusoid(term.amplitude * 1.001, term.omega, term.phase) for term in y_terms]
+    others.append(SinusoidTrajectory("circle", (0.0, 0.0), x_terms, tuple(louder), {}))
+    keys = {circle.evaluation_key(), *(o.evaluation_key() for o in others)}
+    assert len(keys) == 1 + len(others)
+    rows = np.column_stack([t, 0.05 + 0.01 * t, 0.08 + 0.0 * t]).tolist()
+    path = write_csv(tmp_path / "path.csv", rows)
+    first, second = (make_trajectory("csv", {"path": str(path)}, START) for _ in range(2))
+    assert first.evaluation_key() != second.evaluation_key()  # a CSV is equal only to itself
+    assert first.evaluation_key() == first.evaluation_key()

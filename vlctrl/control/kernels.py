@@ -43,29 +43,42 @@ from vlctrl.jit import drop_stale_cache
 __all__ = ["jacobian_transpose_map", "null_space_posture", "tip_pi_law", "virtual_link_map"]
 
 
-@numba.njit(cache=True)
-def virtual_link_map(lengths, split, px, py, fx, fy, tau, diag):  # pragma: no cover - compiled
+# The kernels index the law's arrays directly (no views of them: a numba view is a new array
+# object, and the law's dozen of them cost about as much as its arithmetic): the link lengths
+# are params[PARAMS_HEADER + i], and the joint positions p_i = (x, y) are state[X + i] and
+# state[Y + i], with X = STATE_HEADER and Y = STATE_HEADER + N + 1 (`_positions`).
+
+
+@numba.njit(cache=True, inline="always")
+def _positions(n):  # pragma: no cover - compiled
+    """Where the joint positions' x and y start in the state, for N = ``n`` links."""
+    return STATE_HEADER, STATE_HEADER + n + 1
+
+
+@numba.njit(cache=True, inline="always")
+def virtual_link_map(params, state, n, split, fx, fy, tau, diag, d0):  # pragma: no cover
     """tau = S^T J_v^T F through the virtual 2-link arm (`vlctrl.controller.VirtualLinkMap`).
 
-    px, py: joint positions p_0 (base) .. p_N (tip) [m]; F = (fx, fy) [N];
-    writes tau [N m] and, if ``diag`` has room, the virtual lengths [m] and
-    angles [rad] (an empty ``diag``: none, the trigonometry left out).
+    Reads the link lengths [m] from ``params`` and the joint positions p_0
+    (base) .. p_N (tip) [m] from ``state`` (layouts above); F = (fx, fy) [N];
+    writes tau [N m] and, if ``diag`` has room from ``d0`` on, the virtual
+    lengths [m] and angles [rad] there (no room: none, the trigonometry left out).
     """
-    n = lengths.shape[0]
+    x, y = _positions(n)
     # The virtual 2-link arm: link 1 spans real links 1..split, link 2 the rest (Steps I-IV);
     # a folded run of links is the chord w1 from its first joint to its end, w2 likewise.
-    w1x, w1y = px[split], py[split]
-    w2x, w2y = px[n] - px[split], py[n] - py[split]
-    if diag.shape[0] >= 4:
+    w1x, w1y = state[x + split], state[y + split]
+    w2x, w2y = state[x + n] - state[x + split], state[y + n] - state[y + split]
+    if diag.shape[0] >= d0 + 4:
         phi1 = np.arctan2(w1y, w1x)
-        diag[0] = np.sqrt(w1x * w1x + w1y * w1y)
-        diag[1] = np.sqrt(w2x * w2x + w2y * w2y)
-        diag[2] = phi1
-        diag[3] = np.arctan2(w2y, w2x) - phi1
+        diag[d0] = np.sqrt(w1x * w1x + w1y * w1y)
+        diag[d0 + 1] = np.sqrt(w2x * w2x + w2y * w2y)
+        diag[d0 + 2] = phi1
+        diag[d0 + 3] = np.arctan2(w2y, w2x) - phi1
     # Eq. (18) without its angles: L1 (cos phi1, sin phi1) is w1 and Lv (cos, sin)(phi1 + phi2)
     # is w2, so mu13 = -(w1y + w2y) = -py_N, mu14 = px_N, mu15 = -w1y, mu16 = w1x; then
     # tau_v = J_v^T F: tau_v1 = mu13 fx + mu14 fy, tau_v2 = (mu13 - mu15) fx + (mu14 - mu16) fy.
-    tau_v1 = px[n] * fy - py[n] * fx
+    tau_v1 = state[x + n] * fy - state[y + n] * fx
     tau_v2 = w2x * fy - w2y * fx
     l1_sq = w1x * w1x + w1y * w1y
     lv_sq = w2x * w2x + w2y * w2y
@@ -74,34 +87,42 @@ def virtual_link_map(lengths, split, px, py, fx, fy, tau, diag):  # pragma: no c
         if i == 0:
             rate1 = 1.0
         elif i < split:
-            rate1 = (w1x * (px[split] - px[i]) + w1y * (py[split] - py[i])) / l1_sq
+            rate1 = (
+                w1x * (state[x + split] - state[x + i]) + w1y * (state[y + split] - state[y + i])
+            ) / l1_sq
         else:
             rate1 = 0.0
         if i <= split:
             rate2 = 1.0
         else:
-            rate2 = (w2x * (px[n] - px[i]) + w2y * (py[n] - py[i])) / lv_sq
+            rate2 = (
+                w2x * (state[x + n] - state[x + i]) + w2y * (state[y + n] - state[y + i])
+            ) / lv_sq
         tau[i] = rate1 * tau_v1 + (rate2 - rate1) * tau_v2
 
 
-@numba.njit(cache=True)
-def jacobian_transpose_map(px, py, fx, fy, tau):  # pragma: no cover - compiled
+@numba.njit(cache=True, inline="always")
+def jacobian_transpose_map(state, n, fx, fy, tau):  # pragma: no cover - compiled
     """tau_i = (p_tip - p_i) x F, the columns of eq. (6) (`JacobianTransposeMap`)."""
-    n = tau.shape[0]
+    x, y = _positions(n)
     for i in range(n):
-        tau[i] = (px[n] - px[i]) * fy - (py[n] - py[i]) * fx
+        tau[i] = (state[x + n] - state[x + i]) * fy - (state[y + n] - state[y + i]) * fx
 
 
-@numba.njit(cache=True)
-def null_space_posture(px, py, q, qd, target, stiffness, damping, tau):  # pragma: no cover
-    """tau += (I - J^T J^{+T}) (-Kn (q - q0) - Dn q') (`vlctrl.control.null_space`)."""
-    n = q.shape[0]
+@numba.njit(cache=True, inline="always")
+def null_space_posture(params, state, n, q, qd, stiffness, damping, tau):  # pragma: no cover
+    """tau += (I - J^T J^{+T}) (-Kn (q - q0) - Dn q') (`vlctrl.control.null_space`).
+
+    The posture target q0 [rad] is params[PARAMS_HEADER + N + i].
+    """
+    x, y = _positions(n)
+    target = PARAMS_HEADER + n
     # J = [[-(py_N - py_i)], [px_N - px_i]]; J J^T = [[a, b], [b, c]]; J w
     a = b = c = jwx = jwy = 0.0
     for i in range(n):
-        jx = -(py[n] - py[i])
-        jy = px[n] - px[i]
-        w = -stiffness * (q[i] - target[i]) - damping * qd[i]
+        jx = -(state[y + n] - state[y + i])
+        jy = state[x + n] - state[x + i]
+        w = -stiffness * (q[i] - params[target + i]) - damping * qd[i]
         a += jx * jx
         b += jx * jy
         c += jy * jy
@@ -111,13 +132,13 @@ def null_space_posture(px, py, q, qd, target, stiffness, damping, tau):  # pragm
     tip_x = (c * jwx - b * jwy) / det  # (J J^T)^-1 J w = (J^+)^T w
     tip_y = (a * jwy - b * jwx) / det
     for i in range(n):
-        jx = -(py[n] - py[i])
-        jy = px[n] - px[i]
-        w = -stiffness * (q[i] - target[i]) - damping * qd[i]
+        jx = -(state[y + n] - state[y + i])
+        jy = state[x + n] - state[x + i]
+        w = -stiffness * (q[i] - params[target + i]) - damping * qd[i]
         tau[i] += w - (jx * tip_x + jy * tip_y)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def tip_pi_law(params, state, v_ref, q, qd, tau, diag):  # pragma: no cover - compiled
     """One control step of a tip-PI controller (layouts in the module docstring).
 
@@ -132,23 +153,22 @@ def tip_pi_law(params, state, v_ref, q, qd, tau, diag):  # pragma: no cover - co
     direct, integral_gain, step = params[2], params[3], params[4]
     stiffness, damping = params[5], params[6]
     n = (params.shape[0] - PARAMS_HEADER) // 2
-    lengths = params[PARAMS_HEADER : PARAMS_HEADER + n]
-    px = state[STATE_HEADER : STATE_HEADER + n + 1]  # joint positions p_0 .. p_N, eq. (2)
-    py = state[STATE_HEADER + n + 1 : STATE_HEADER + 2 * n + 2]
-    px[0] = 0.0
-    py[0] = 0.0
+    x, y = _positions(n)  # joint positions p_0 .. p_N, eq. (2)
+    state[x] = 0.0
+    state[y] = 0.0
     angle = 0.0
     rate = 0.0
     vx = 0.0
     vy = 0.0
     for i in range(n):
+        length = params[PARAMS_HEADER + i]
         angle += q[i]
         rate += qd[i]
         c, s = np.cos(angle), np.sin(angle)
-        px[i + 1] = px[i] + lengths[i] * c
-        py[i + 1] = py[i] + lengths[i] * s
-        vx -= lengths[i] * s * rate  # tip velocity, eq. (6)
-        vy += lengths[i] * c * rate
+        state[x + i + 1] = state[x + i] + length * c
+        state[y + i + 1] = state[y + i] + length * s
+        vx -= length * s * rate  # tip velocity, eq. (6)
+        vy += length * c * rate
     # PI on the tip-velocity error (Fig. 8): F = d e + g x, then x += step e
     ex = v_ref[0] - vx
     ey = v_ref[1] - vy
@@ -164,15 +184,14 @@ def tip_pi_law(params, state, v_ref, q, qd, tau, diag):  # pragma: no cover - co
     state[0] += step * ex
     state[1] += step * ey
     if kernel == VIRTUAL_LINK_KERNEL:
-        virtual_link_map(lengths, split, px, py, fx, fy, tau, diag[4:])
+        virtual_link_map(params, state, n, split, fx, fy, tau, diag, 4)
     elif kernel == JACOBIAN_TRANSPOSE_KERNEL:
-        jacobian_transpose_map(px, py, fx, fy, tau)
+        jacobian_transpose_map(state, n, fx, fy, tau)
     else:
         for i in range(n):
             tau[i] = np.nan  # an unknown kernel: the loop stops on the non-finite torque
     if stiffness != 0.0 or damping != 0.0:
-        target = params[PARAMS_HEADER + n : PARAMS_HEADER + 2 * n]
-        null_space_posture(px, py, q, qd, target, stiffness, damping, tau)
+        null_space_posture(params, state, n, q, qd, stiffness, damping, tau)
 
 
 drop_stale_cache(

@@ -16,7 +16,7 @@ from __future__ import annotations
 import abc
 import csv
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Hashable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -66,6 +66,14 @@ class Trajectory(abc.ABC):
     def end_time(self) -> float:
         """Last time the trajectory is defined at [s] (infinite for periodic ones)."""
         return math.inf
+
+    def evaluation_key(self) -> Hashable:
+        """Equal for two references that give the same numbers at every t, bit for bit.
+
+        A batch evaluates each distinct reference once per chunk for all the
+        arms that track it. By default a reference is equal only to itself.
+        """
+        return id(self)
 
 
 @dataclass(frozen=True)
@@ -123,6 +131,14 @@ class SinusoidTrajectory(Trajectory):
         t_ = np.asarray(t, dtype=float)[..., None, None]
         rate = self._amp * self._omega
         return (rate * np.cos(self._omega * t_ + self._phase)).sum(axis=-1)
+
+    def evaluation_key(self) -> Hashable:
+        """The packed offset, amplitudes, rates and phases: they alone make the numbers."""
+        return (
+            SinusoidTrajectory,
+            *(a.shape for a in (self._amp, self.offset)),
+            *(a.tobytes() for a in (self.offset, self._amp, self._omega, self._phase)),
+        )
 
     @property
     def terms(self) -> tuple[tuple[Sinusoid, ...], tuple[Sinusoid, ...]]:

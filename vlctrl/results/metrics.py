@@ -204,8 +204,11 @@ def _add_max_and_squares(
     """
     steps_first = np.ascontiguousarray(np.moveaxis(values, 1, 0))  # (K, B, C)
     with np.errstate(over="ignore", invalid="ignore"):  # in steps no arm counts
-        magnitude = np.where(counted, np.abs(steps_first), 0.0)
-        square = np.where(counted, steps_first * steps_first, 0.0)
+        magnitude = np.abs(steps_first)
+        square = steps_first * steps_first
+        if not counted.all():  # (every step of every arm counts in most chunks)
+            magnitude = np.where(counted, magnitude, 0.0)
+            square = np.where(counted, square, 0.0)
     # np.maximum keeps a NaN once seen, as a max over the whole run would
     return np.maximum(peak, magnitude.max(axis=0)), sumsq + square.sum(axis=0)
 

@@ -268,6 +268,14 @@ class _Shard:
             for law, lengths in zip(laws, self.lengths[:, 0], strict=True)
         ):
             self.tip_rec = np.zeros((arms, chunk, 2))
+        # Arms whose references give the same numbers (a sweep's gains on one path) share
+        # their evaluation: each distinct reference is evaluated once per chunk.
+        groups: dict[object, list[int]] = {}
+        for b, p in enumerate(prepared):
+            groups.setdefault(p.reference.evaluation_key(), []).append(b)
+        self.reference_groups = [
+            (prepared[arms_[0]].reference, np.array(arms_)) for arms_ in groups.values()
+        ]
         self.cancelled = False
 
     def run(self) -> None:
@@ -291,9 +299,10 @@ class _Shard:
         """Step rows 0..rows-1 of the chunk starting at step ``first``, recording q, qd and tau."""
         t = self.times[first : first + rows]
         if self.arms.laws is not None:
-            for b, p in enumerate(self.prepared):
-                if self.arms.active[b]:
-                    self.v_ref[b, :rows] = p.reference.velocity(t)
+            for reference, group in self.reference_groups:
+                running = group[self.arms.active[group]]
+                if running.size:
+                    self.v_ref[running, :rows] = reference.velocity(t)
         done = 0
         while done < rows:
             done, warned = self.arms.run_rows(
@@ -345,7 +354,9 @@ class _Shard:
         if scored.size:  # the tip error only where some arm's scores need it
             error = np.zeros((self.arms.arms, rows, 2))
             span = slice(int(scored[0]), int(scored[-1]) + 1)
-            positions = np.stack([p.reference.position(t[span]) for p in self.prepared])
+            positions = np.empty((self.arms.arms, span.stop - span.start, 2))
+            for reference, group in self.reference_groups:
+                positions[group] = reference.position(t[span])
             tips = (
                 tip_position(self.lengths, self.q_rec[:, span])
                 if self.tip_rec is None

@@ -41,7 +41,7 @@ before and after, to ``bench/results/perf.json`` (``--out``), which this
 script owns and rewrites on every run. A row whose piece is missing
 (MCAP logging, the bond-graph reference) says "not available".
 
-    python bench/perf.py [--repeats 5] [--arms 256] [--quick] [--skip-reference]
+    python bench/perf.py [--repeats 5] [--arms 256] [--quick] [--skip-reference] [--skip-variants]
 """
 
 from __future__ import annotations
@@ -414,6 +414,11 @@ def main() -> None:
     parser.add_argument(
         "--skip-reference", action="store_true", help="leave out the bond-graph reference rows"
     )
+    parser.add_argument(
+        "--skip-variants",
+        action="store_true",
+        help="leave out the continuous-PI and conditions rows (most of the run's time)",
+    )
     parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args()
     repeats = max(1, args.repeats)
@@ -439,7 +444,11 @@ def main() -> None:
         one_by_one = closed_loop_us_per_step(single)
         sweep_ratios.append(sweep_rates[-1] * one_by_one * 1e-6)
 
-    variants = variant_rows(duration, batch_duration, args.arms, args.threads, repeats)
+    variants = (
+        {}
+        if args.skip_variants
+        else variant_rows(duration, batch_duration, args.arms, args.threads, repeats)
+    )
     costs = {n: controller_costs(n, repeats) for n in LINKS}
     reference = (
         {"exact": "skipped", "pads": "skipped"}
@@ -528,6 +537,8 @@ def print_table(r: dict[str, Any]) -> None:
         f"{r['sweep_over_one_by_one']:.1f} x one by one"
     )
     print("\nvariants (virtual-link)       us/step   single x nominal   batched x nominal")
+    if not r["variants"]:
+        print("  skipped (--skip-variants)")
     for name, row in r["variants"].items():
         print(
             f"  {name:26s} {row['us_per_step']:8.2f}   {row['single_over_nominal']:16.2f}"

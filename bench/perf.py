@@ -326,7 +326,7 @@ def sweep_arm_steps_per_s(scenarios: list[Scenario], workers: int) -> float:
     return sum(s.sim.steps for s in scenarios) / elapsed
 
 
-@numba.njit(cache=True)
+@numba.njit  # not cached: numba's cache would not see a change in tip_pi_law, which it inlines
 def _law_loop(params, state, v_ref, q, qd, tau, diag, calls):  # pragma: no cover - timing only
     for _ in range(calls):
         tip_pi_law(params, state, v_ref, q, qd, tau, diag)

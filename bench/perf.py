@@ -62,7 +62,7 @@ import mujoco
 import numba
 import numpy as np
 
-from vlctrl.arm.model import reset_to_initial
+from vlctrl.arm.model import initial_qpos, reset_to_initial
 from vlctrl.control.kernels import tip_pi_law
 from vlctrl.control.tip_pi import TipPIController
 from vlctrl.results.outputs import atomic_write_json
@@ -270,14 +270,14 @@ def bare_batched_arm_steps_per_s(
     every arm from its scenario's initial angles, as the controlled batch
     starts, under `MOVING_TORQUE_NM` on every joint, so that the arms move as
     the controlled ones do (MuJoCo steps straight arms at rest measurably
-    cheaper: its trigonometry of zero angles is cheaper, see docs/performance.md).
+    cheaper, see docs/performance.md).
     """
     parts = np.array_split(np.arange(len(prepared)), threads)
     models = [combined_model([prepared[b].mjcf for b in part]) for part in parts]
     datas = [mujoco.MjData(m) for m in models]
     if moving:
         for part, data in zip(parts, datas, strict=True):
-            data.qpos[:] = np.concatenate([prepared[b].model.key_qpos[0] for b in part])
+            data.qpos[:] = np.concatenate([initial_qpos(prepared[b].model) for b in part])
             data.ctrl[:] = MOVING_TORQUE_NM
     steps = prepared[0].scenario.sim.steps
 

@@ -14,6 +14,7 @@ from pathlib import Path
 import jinja2
 import mujoco
 import numpy as np
+from numpy.typing import NDArray
 
 from vlctrl.errors import ModelError
 from vlctrl.scenario.specs import ArmParams, Conditions, SimParams
@@ -24,6 +25,7 @@ __all__ = [
     "PAYLOAD_INERTIA",
     "build_model",
     "compile_mjcf",
+    "initial_qpos",
     "models_dir",
     "render_mjcf",
     "reset_to_initial",
@@ -127,12 +129,21 @@ def build_model(arm: ArmParams, sim: SimParams | None = None) -> mujoco.MjModel:
     return compile_mjcf(render_mjcf(arm, sim))
 
 
-def reset_to_initial(model: mujoco.MjModel, data: mujoco.MjData) -> None:
-    """Reset ``data`` to the ``initial`` keyframe (the paper's start pose) and run forward."""
+def _initial_key(model: mujoco.MjModel) -> int:
     key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "initial")
     if key < 0:
         raise ModelError("the model has no keyframe named 'initial'")
-    mujoco.mj_resetDataKeyframe(model, data, key)
+    return int(key)
+
+
+def initial_qpos(model: mujoco.MjModel) -> NDArray[np.float64]:
+    """The joint angles of the ``initial`` keyframe (the paper's start pose) [rad], a copy."""
+    return np.array(model.key_qpos[_initial_key(model)], dtype=float)
+
+
+def reset_to_initial(model: mujoco.MjModel, data: mujoco.MjData) -> None:
+    """Reset ``data`` to the ``initial`` keyframe (the paper's start pose) and run forward."""
+    mujoco.mj_resetDataKeyframe(model, data, _initial_key(model))
     mujoco.mj_forward(model, data)
 
 

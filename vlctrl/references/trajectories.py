@@ -134,9 +134,9 @@ class SinusoidTrajectory(Trajectory):
 
     def evaluation_key(self) -> Hashable:
         """The packed offset, amplitudes, rates and phases: they alone make the numbers."""
+        # (the arrays are (2,) and (2, W): their bytes' lengths fix their shapes)
         return (
             SinusoidTrajectory,
-            *(a.shape for a in (self._amp, self.offset)),
             *(a.tobytes() for a in (self.offset, self._amp, self._omega, self._phase)),
         )
 

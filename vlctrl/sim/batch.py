@@ -55,7 +55,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vlctrl.arm.kinematics import tip_position
-from vlctrl.arm.model import MJ_MAXVAL
+from vlctrl.arm.model import MJ_MAXVAL, initial_qpos
 from vlctrl.control.base import CompiledLaw, Controller
 from vlctrl.control.tip_pi import PARAMS_HEADER
 from vlctrl.errors import ConfigError
@@ -199,13 +199,6 @@ def combined_model(mjcfs: Sequence[str]) -> mujoco.MjModel:
 # The engine
 
 
-def _initial_qpos(model: mujoco.MjModel) -> FloatArray:
-    key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "initial")
-    if key < 0:
-        raise ConfigError("the model has no keyframe named 'initial'")
-    return np.array(model.key_qpos[key], dtype=float)
-
-
 class _Shard:
     """Some arms of a batch in one combined model: stepped, scored and judged on their own.
 
@@ -224,7 +217,7 @@ class _Shard:
         self.lengths = np.array([p.scenario.arm.lengths for p in prepared])[:, None, :]
         self.model = combined_model([p.mjcf for p in prepared])
         self.data = mujoco.MjData(self.model)
-        initial = np.stack([_initial_qpos(p.model) for p in prepared])
+        initial = np.stack([initial_qpos(p.model) for p in prepared])
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[:] = initial.ravel()
         mujoco.mj_forward(self.model, self.data)
@@ -411,7 +404,7 @@ def run_batch(
     if len({batch_key(p.scenario) for p in prepared}) != 1:
         raise ConfigError("run_batch: the scenarios differ in what a batch must share (batch_key)")
     for p in prepared:
-        p.controller.reset(_initial_qpos(p.model), np.zeros(p.model.nv))
+        p.controller.reset(initial_qpos(p.model), np.zeros(p.model.nv))
     laws = [p.controller.compiled() for p in prepared] if compiled else []
     fast = [law for law in laws if law is not None]
     if fast and len(fast) < len(prepared):  # some arms have a compiled law: two batches

@@ -10,9 +10,12 @@ from __future__ import annotations
 
 from typing import Any
 
+import numba
 import numpy as np
 import pytest
 from helpers import short_scenario
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from vlctrl.arm.kinematics import tip_jacobian, tip_velocity
 from vlctrl.control.kernels import tip_pi_law
@@ -21,7 +24,8 @@ from vlctrl.control.pi import DiscretePI
 from vlctrl.control.tip_pi import JacobianTransposeMap, TipPIController, TorqueMap
 from vlctrl.controller import VirtualLinkMap, virtual_link_torques
 from vlctrl.references.trajectories import make_trajectory
-from vlctrl.sim.batch import run_batch
+from vlctrl.sim.batch import _Shard, run_batch
+from vlctrl.sim.compiled import _cell, _row, _span
 from vlctrl.sim.loop import compiled_loop_enabled, run_closed_loop
 from vlctrl.sim.runner import prepare
 
@@ -111,3 +115,63 @@ def test_batches_of_tip_pi_controllers_run_compiled() -> None:
     prepared = [prepare(short_scenario(**CASES[3])) for _ in range(2)]
     assert {run.loop for run in run_batch(prepared)} == {"compiled"}
     assert {run.loop for run in run_batch(prepared, compiled=False)} == {"python"}
+
+
+@numba.njit
+def _cells_of(a, b, j, out):  # pragma: no cover - compiled
+    cell = _cell(a, b, j)
+    for i in range(cell.shape[0]):
+        out[i] = cell[i]
+    cell[0] = -1.0  # a view: writes reach the array
+
+
+@numba.njit
+def _rows_and_spans_of(a, b, start, size, out):  # pragma: no cover - compiled
+    part = _span(_row(a, b), start, size)
+    for i in range(size):
+        out[i] = part[i]
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    arms=st.integers(1, 5),
+    rows=st.integers(1, 6),
+    width=st.integers(1, 7),
+    steps_first=st.booleans(),
+    data=st.data(),
+)
+def test_the_loops_row_views_are_numpys_rows(
+    arms: int, rows: int, width: int, steps_first: bool, data: st.DataObject
+) -> None:
+    """`_row`, `_cell` and `_span` (views without a reference count) index as numpy does,
+    in both layouts the loop is given: arms first (a single run) and steps first (a batch)."""
+    memory = np.arange(float(arms * rows * width))
+    a = (
+        memory.reshape(rows, arms, width).transpose(1, 0, 2)
+        if steps_first
+        else memory.reshape(arms, rows, width)
+    )
+    b = data.draw(st.integers(0, arms - 1))
+    j = data.draw(st.integers(0, rows - 1))
+    out = np.zeros(width)
+    expected = a[b, j].copy()
+    _cells_of(a, b, j, out)
+    np.testing.assert_array_equal(out, expected)
+    assert a[b, j, 0] == -1.0
+    flat = np.ascontiguousarray(a[:, j])  # (arms, width), C
+    start = data.draw(st.integers(0, width - 1))
+    size = data.draw(st.integers(1, width - start))
+    out = np.zeros(size)
+    _rows_and_spans_of(flat, b, start, size, out)
+    np.testing.assert_array_equal(out, flat[b, start : start + size])
+
+
+def test_the_compiled_loop_refuses_records_whose_rows_are_not_contiguous() -> None:
+    prepared = [prepare(short_scenario(sim={"duration": 0.01, "window": [0.0]}))]
+    shard = _Shard(prepared, [p.controller.compiled() for p in prepared])
+    assert shard.arms.loop == "compiled"
+    strided = np.zeros((1, shard.tau_rec.shape[1], 6))[:, :, ::2]  # every other float
+    with pytest.raises(ValueError, match="last axis contiguous"):
+        shard.arms.run_rows(
+            0, 1, shard.times, shard.v_ref, shard.q_rec, shard.qd_rec, strided, shard.diag
+        )

@@ -238,6 +238,9 @@ class MetricsAccumulator:
         self.push_peak = np.zeros(arms)
         self.push_exceeded = np.full(arms, -np.inf)  # last time after the push beyond 2x baseline
         self.windows = [(float(a), float(b)) for a, b in windows]
+        # each distinct window is evaluated once per chunk (a batch's arms mostly share one)
+        self._distinct = sorted(set(self.windows))
+        self._window_of = np.array([self._distinct.index(w) for w in self.windows], dtype=np.intp)
         self.dt = dt
         self.error_max = np.zeros((arms, 2))
         self.error_sumsq = np.zeros((arms, 2))
@@ -248,7 +251,8 @@ class MetricsAccumulator:
 
     def in_window(self, t: ArrayLike) -> NDArray[np.bool_]:
         """Which of the times t [s] each arm scores, ``(B, K)``."""
-        return np.stack([window_mask(t, window, self.dt) for window in self.windows])
+        masks = np.stack([window_mask(t, window, self.dt) for window in self._distinct])
+        return masks[self._window_of]
 
     def error_span(self, t: ArrayLike) -> NDArray[np.bool_]:
         """Which of the times t [s] any arm needs the tip error at, ``(K,)``."""

@@ -247,12 +247,14 @@ class _Shard:
             ],
         )
         chunk = min(CHUNK_STEPS, self.steps)
-        self.q_rec = np.zeros((arms, chunk, links))
-        self.qd_rec = np.zeros((arms, chunk, links))
-        self.tau_rec = np.zeros((arms, chunk, links))
+        # The records are ``(B, rows, .)`` views of steps-first memory: a row of every arm is
+        # side by side, where the loop writes it and where the scores read it (steps first).
+        self.q_rec = _steps_first(arms, chunk, links)
+        self.qd_rec = _steps_first(arms, chunk, links)
+        self.tau_rec = _steps_first(arms, chunk, links)
         # Nothing reads a batch's diagnostics: the laws write none (a row for the loop's type).
         self.diag = None if laws is None else np.zeros((arms, 1, laws[0].diagnostics_size))
-        self.v_ref = np.zeros((arms, chunk, 2))
+        self.v_ref = _steps_first(arms, chunk, 2)
         # The tip positions the compiled loop records for the scores, if its laws' lengths are
         # the arms' (they are each arm's own); otherwise numpy's `tip_position` of q_rec.
         self.tip_rec: FloatArray | None = None
@@ -260,7 +262,7 @@ class _Shard:
             np.array_equal(law.params[PARAMS_HEADER : PARAMS_HEADER + links], lengths)
             for law, lengths in zip(laws, self.lengths[:, 0], strict=True)
         ):
-            self.tip_rec = np.zeros((arms, chunk, 2))
+            self.tip_rec = _steps_first(arms, chunk, 2)
         # Arms whose references give the same numbers (a sweep's gains on one path) share
         # their evaluation: each distinct reference is evaluated once per chunk.
         groups: dict[object, list[int]] = {}
@@ -292,10 +294,12 @@ class _Shard:
         """Step rows 0..rows-1 of the chunk starting at step ``first``, recording q, qd and tau."""
         t = self.times[first : first + rows]
         if self.arms.laws is not None:
+            rows_first = self.v_ref.transpose(1, 0, 2)  # as the memory is
             for reference, group in self.reference_groups:
                 running = group[self.arms.active[group]]
                 if running.size:
-                    self.v_ref[running, :rows] = reference.velocity(t)
+                    index = _index(running, self.arms.arms)
+                    rows_first[:rows, index] = reference.velocity(t)[:, None, :]
         done = 0
         while done < rows:
             done, warned = self.arms.run_rows(
@@ -345,17 +349,18 @@ class _Shard:
         scored = np.flatnonzero(self.scores.error_span(t))
         error = None
         if scored.size:  # the tip error only where some arm's scores need it
-            error = np.zeros((self.arms.arms, rows, 2))
+            arms = self.arms.arms
+            error = _steps_first(arms, rows, 2)
             span = slice(int(scored[0]), int(scored[-1]) + 1)
-            positions = np.empty((self.arms.arms, span.stop - span.start, 2))
+            in_span = error[:, span].transpose(1, 0, 2)  # steps first, as the memory is
             for reference, group in self.reference_groups:
-                positions[group] = reference.position(t[span])
+                in_span[:, _index(group, arms)] = reference.position(t[span])[:, None, :]
             tips = (
                 tip_position(self.lengths, self.q_rec[:, span])
                 if self.tip_rec is None
                 else self.tip_rec[:, span]
             )
-            error[:, span] = positions - tips
+            in_span -= tips.transpose(1, 0, 2)  # reference minus actual
         self.scores.add(t, error, self.tau_rec[:, :rows], valid_rows)
 
     def metrics(self, b: int, wall_time_s: float) -> Metrics:
@@ -369,6 +374,16 @@ class _Shard:
             reason=divergence_reason("torque", float(self.times[steps])) if diverged else "",
             wall_time_s=wall_time_s,
         )
+
+
+def _index(arms_: NDArray[np.intp], arms: int) -> NDArray[np.intp] | slice:
+    """``arms_`` (ascending arm indices) as an index, a slice if it is every one of ``arms``."""
+    return slice(None) if arms_.size == arms else arms_
+
+
+def _steps_first(arms: int, rows: int, width: int) -> FloatArray:
+    """Zeros ``(arms, rows, width)``, laid out in memory as ``(rows, arms, width)``."""
+    return np.zeros((rows, arms, width)).transpose(1, 0, 2)
 
 
 def _stack(controllers: Sequence[Controller]) -> Controller | None:

@@ -135,6 +135,54 @@ CALLBACK_MARK = 7.0e13 + 1753.0  # userdata[0] of a MjData whose run `control_ca
 _CONTEXT_SIZE = 27
 
 
+def _pointer_cast(kind: Any) -> Any:
+    """An intrinsic turning an integer address into a ``kind*`` (numba has no cast for it)."""
+
+    def cast(typingctx: Any, address: Any) -> Any:  # pragma: no cover - compiled
+        pointer = types.CPointer(kind)
+        sig = pointer(types.intp)
+
+        def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+            return builder.inttoptr(args[0], context.get_value_type(pointer))
+
+        return sig, codegen
+
+    cast.__name__ = f"to_{kind}_pointer"
+    return intrinsic(cast)
+
+
+_float_pointer = _pointer_cast(types.float64)
+_bool_pointer = _pointer_cast(types.boolean)
+
+
+
+# Rows of the loop's arrays as numba views without a reference count. A view numba takes of an
+# array (``a[b]``, ``v[:n]``) is a new array object holding a reference to the array's memory,
+# and taking and dropping that reference is an atomic operation each; the dozen views of an arm
+# and row cost about as much as the law's arithmetic (docs/performance.md). `carray` over the
+# same memory holds no reference, which is safe here: the arrays outlive the loop's call.
+# They need the last axis contiguous (`vlctrl.sim.loop.ArmSet.run_rows` checks it).
+
+
+@numba.njit(cache=True, inline="always")
+def _row(a, b):  # pragma: no cover - compiled
+    """``a[b]`` of a 2-D float array, as a view without a reference count."""
+    return numba.carray(_float_pointer(a.ctypes.data + b * a.strides[0]), (a.shape[1],))
+
+
+@numba.njit(cache=True, inline="always")
+def _cell(a, b, j):  # pragma: no cover - compiled
+    """``a[b, j]`` of a 3-D float array (any strides but the last), as a view without a count."""
+    address = a.ctypes.data + b * a.strides[0] + j * a.strides[1]
+    return numba.carray(_float_pointer(address), (a.shape[2],))
+
+
+@numba.njit(cache=True, inline="always")
+def _span(a, start, size):  # pragma: no cover - compiled
+    """``a[start:start + size]`` of a contiguous 1-D float array, without a count."""
+    return numba.carray(_float_pointer(a.ctypes.data + start * 8), (size,))
+
+
 @numba.njit(cache=True, nogil=True)
 def _tip_position(params, q, tip):  # pragma: no cover - compiled
     """The tip [m] at joint angles q, from a law's link lengths, as `tip_pi_law` sums it."""
@@ -249,13 +297,13 @@ def run_law_rows(  # pragma: no cover - compiled
             for i in range(links):
                 q_rec[b, j, i] = qpos[b, i]
                 qd_rec[b, j, i] = qvel[b, i]
-            view = seen[b]
+            view = _row(seen, b)
             if window > 1:
-                slot = history[b, step % window]
+                slot = _cell(history, b, step % window)
                 for i in range(links):
                     slot[i] = qpos[b, i]
                     slot[links + i] = qvel[b, i]
-                late = history[b, (step - delays[b]) % window]
+                late = _cell(history, b, (step - delays[b]) % window)
                 for i in range(2 * links):
                     view[i] = late[i]
             else:
@@ -270,17 +318,18 @@ def run_law_rows(  # pragma: no cover - compiled
                 state[b, 0] = act[b, 0]
                 state[b, 1] = act[b, 1]
             recorded = diag_every > 0 and j % diag_every == 0
-            law_state = state[b]
+            law_state = _row(state, b)
             tip_pi_law(
-                params[b], law_state, v_ref[b, j], view[:links], view[links:], tau_rec[b, j],
-                diag_rec[b, j] if recorded else no_diag,
+                _row(params, b), law_state, _cell(v_ref, b, j), _span(view, 0, links),
+                _span(view, links, links), _cell(tau_rec, b, j),
+                _cell(diag_rec, b, j) if recorded else no_diag,
             )  # fmt: skip
             if tips:
                 if seen_is_true:  # p_N of the law's scratch (`tip_pi_law`'s state layout)
                     tip_rec[b, j, 0] = law_state[STATE_HEADER + links]
                     tip_rec[b, j, 1] = law_state[STATE_HEADER + 2 * links + 1]
                 else:
-                    _tip_position(params[b], qpos[b], tip_rec[b, j])
+                    _tip_position(_row(params, b), _row(qpos, b), _cell(tip_rec, b, j))
             total = 0.0
             huge = False
             for i in range(links):
@@ -325,26 +374,6 @@ drop_stale_cache(
     __file__,
     ("vlctrl.sim.compiled", "vlctrl.control.kernels", "vlctrl.control.tip_pi", "vlctrl.arm.model"),
 )
-
-
-def _pointer_cast(kind: Any) -> Any:
-    """An intrinsic turning an integer address into a ``kind*`` (numba has no cast for it)."""
-
-    def cast(typingctx: Any, address: Any) -> Any:  # pragma: no cover - compiled
-        pointer = types.CPointer(kind)
-        sig = pointer(types.intp)
-
-        def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-            return builder.inttoptr(args[0], context.get_value_type(pointer))
-
-        return sig, codegen
-
-    cast.__name__ = f"to_{kind}_pointer"
-    return intrinsic(cast)
-
-
-_float_pointer = _pointer_cast(types.float64)
-_bool_pointer = _pointer_cast(types.boolean)
 
 
 @numba.njit(cache=True)

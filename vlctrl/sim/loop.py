@@ -246,7 +246,9 @@ class ArmSet:
             t: Time of each row [s] (the Python loop's controllers are asked at it).
             v_ref: Reference tip velocity per arm and row [m/s], ``(B, rows, 2)``,
                 for the compiled laws (None for the Python loop).
-            q_rec, qd_rec, tau_rec: Records, ``(B, rows, N)``.
+            q_rec, qd_rec, tau_rec: Records, ``(B, rows, N)`` (any strides; for the
+                compiled loop, the last axis of tau_rec, v_ref, diag_rec and tip_rec
+                contiguous).
             diag_rec: The compiled laws' diagnostics rows ``(B, rows, D)``.
             row0: The run's step of row 0 of these arrays (a batch's chunk start).
             diag_every: The compiled laws write their diagnostics only in the rows
@@ -262,6 +264,9 @@ class ArmSet:
             return self._run_python_rows(first, last, t, q_rec, qd_rec, tau_rec, row0, noise)
         from vlctrl.sim.compiled import run_law_rows  # numba: only for the compiled loop
 
+        for array in (v_ref, tau_rec, diag_rec, tip_rec):  # the loop reads their rows by address
+            if array is not None and array.shape[-1] > 1 and array.strides[-1] != array.itemsize:
+                raise ValueError("the compiled loop needs the records' last axis contiguous")
         if self.context is not None and last > first:
             self._stage_references(first, last, t)
             self.context.set_noise(first, *noise)

@@ -155,7 +155,6 @@ _float_pointer = _pointer_cast(types.float64)
 _bool_pointer = _pointer_cast(types.boolean)
 
 
-
 # Rows of the loop's arrays as numba views without a reference count. A view numba takes of an
 # array (``a[b]``, ``v[:n]``) is a new array object holding a reference to the array's memory,
 # and taking and dropping that reference is an atomic operation each; the dozen views of an arm

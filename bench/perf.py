@@ -18,7 +18,9 @@ dt = 1e-4 s, the default RK4 integrator unless a row says otherwise):
   ``bare batched``: the same combined models stepped by ``mj_step`` alone on
   as many threads (goal: the controlled batch at >= 0.85 of it), straight
   arms at rest as in earlier runs, and ``bare, moving``: the arms from their
-  initial angles under a constant torque; for RK4 and for Euler;
+  initial angles under a constant torque; for RK4 and for Euler (the same
+  ratio measured chunk by chunk on one thread, with the controlled torques
+  replayed as a third row: bench/batch_overhead.py);
 - ``sweep``: `vlctrl.studies.sweep.run_many` of ``--sweep`` such scenarios on the
   local executor with as many workers, end to end (process pool, prepare,
   batches), in arm-steps per second and against running them one by one in

@@ -168,7 +168,9 @@ def test_the_loops_row_views_are_numpys_rows(
 
 def test_the_compiled_loop_refuses_records_whose_rows_are_not_contiguous() -> None:
     prepared = [prepare(short_scenario(sim={"duration": 0.01, "window": [0.0]}))]
-    shard = _Shard(prepared, [p.controller.compiled() for p in prepared])
+    law = prepared[0].controller.compiled()
+    assert law is not None
+    shard = _Shard(prepared, [law])
     assert shard.arms.loop == "compiled"
     strided = np.zeros((1, shard.tau_rec.shape[1], 6))[:, :, ::2]  # every other float
     with pytest.raises(ValueError, match="last axis contiguous"):

@@ -275,20 +275,22 @@ class _Shard:
 
     def run(self) -> None:
         """Every chunk of the run (until `cancelled`), then `metrics` has each arm's numbers."""
-        arms = self.arms
         for first in range(0, self.steps, CHUNK_STEPS):
-            if self.cancelled:
+            if self.cancelled or not self.run_chunk(first):
                 return
-            rows = min(CHUNK_STEPS, self.steps - first)
-            scored = arms.active.copy()
-            arms.stop_row[:] = rows
-            self.run_rows(first, rows)
-            scored &= ~arms.redo
-            stopped = scored & ~arms.active
-            self.stop_step[stopped] = first + arms.stop_row[stopped]
-            self.score(first, rows, np.where(scored, arms.stop_row, 0))
-            if not arms.active.any():
-                break
+
+    def run_chunk(self, first: int) -> bool:
+        """Step and score the chunk from step ``first``; False if no arm is left running."""
+        arms = self.arms
+        rows = min(CHUNK_STEPS, self.steps - first)
+        scored = arms.active.copy()
+        arms.stop_row[:] = rows
+        self.run_rows(first, rows)
+        scored &= ~arms.redo
+        stopped = scored & ~arms.active
+        self.stop_step[stopped] = first + arms.stop_row[stopped]
+        self.score(first, rows, np.where(scored, arms.stop_row, 0))
+        return bool(arms.active.any())
 
     def run_rows(self, first: int, rows: int) -> None:
         """Step rows 0..rows-1 of the chunk starting at step ``first``, recording q, qd and tau."""

@@ -157,10 +157,11 @@ _bool_pointer = _pointer_cast(types.boolean)
 
 # Rows of the loop's arrays as numba views without a reference count. A view numba takes of an
 # array (``a[b]``, ``v[:n]``) is a new array object holding a reference to the array's memory,
-# and taking and dropping that reference is an atomic operation each; the dozen views of an arm
-# and row cost about as much as the law's arithmetic (docs/performance.md). `carray` over the
+# and taking and dropping that reference is an atomic operation each; the seven views of an arm
+# and row cost about as much again as the law itself (docs/performance.md). `carray` over the
 # same memory holds no reference, which is safe here: the arrays outlive the loop's call.
-# They need the last axis contiguous (`vlctrl.sim.loop.ArmSet.run_rows` checks it).
+# They need the last axis contiguous: the loop's own arrays are, and
+# `vlctrl.sim.loop.ArmSet.run_rows` checks the records it is given.
 
 
 @numba.njit(cache=True, inline="always")

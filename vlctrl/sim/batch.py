@@ -315,9 +315,9 @@ class _Shard:
 
     def warm_up(self) -> None:
         """Compile (or load from numba's cache) the compiled loop, so that timings exclude it."""
-        if self.arms.laws is not None:
+        if self.arms.laws is not None:  # the arrays `run_rows` passes: the same compiled types
             self.arms.run_rows(0, 0, self.times, self.v_ref, self.q_rec, self.qd_rec,
-                               self.tau_rec, self.diag)  # fmt: skip
+                               self.tau_rec, self.diag, tip_rec=self.tip_rec)  # fmt: skip
 
     def on_warning(self, row: int) -> None:
         """MuJoCo warned in ``row``: the arm to blame is redone alone.
@@ -446,7 +446,8 @@ def run_batch(
             subset = [prepared[b] for b in part]
             shards.append(_Shard(subset, [fast[b] for b in part] if use_laws else None))
             callbacks.enter_context(shards[-1].arms.callback())
-        shards[0].warm_up()
+        for shard in shards:  # (a shard of one arm has arrays of another layout than the rest)
+            shard.warm_up()
         start = time.perf_counter()  # as a single run's wall time: the loop alone
         if len(shards) == 1:
             shards[0].run()

@@ -240,7 +240,8 @@ class MetricsAccumulator:
         self.windows = [(float(a), float(b)) for a, b in windows]
         # each distinct window is evaluated once per chunk (a batch's arms mostly share one)
         self._distinct = sorted(set(self.windows))
-        self._window_of = np.array([self._distinct.index(w) for w in self.windows], dtype=np.intp)
+        position = {window: i for i, window in enumerate(self._distinct)}
+        self._window_of = np.array([position[w] for w in self.windows], dtype=np.intp)
         self.dt = dt
         self.error_max = np.zeros((arms, 2))
         self.error_sumsq = np.zeros((arms, 2))

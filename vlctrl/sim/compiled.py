@@ -180,7 +180,7 @@ def _cell(a, b, j):  # pragma: no cover - compiled
 @numba.njit(cache=True, inline="always")
 def _span(a, start, size):  # pragma: no cover - compiled
     """``a[start:start + size]`` of a contiguous 1-D float array, without a count."""
-    return numba.carray(_float_pointer(a.ctypes.data + start * 8), (size,))
+    return numba.carray(_float_pointer(a.ctypes.data + start * a.itemsize), (size,))
 
 
 @numba.njit(cache=True, nogil=True)

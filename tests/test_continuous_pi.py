@@ -7,8 +7,11 @@ identities it must satisfy and against the digital PI it converges to.
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from typing import Any
 
+import mujoco
 import numpy as np
 import pytest
 from helpers import short_scenario
@@ -83,6 +86,45 @@ def test_the_compiled_callback_and_the_python_callback_agree() -> None:
     assert (fast.loop, slow.loop) == ("compiled", "python")
     np.testing.assert_allclose(fast.q, slow.q, rtol=0, atol=1e-12)
     np.testing.assert_allclose(fast.tau, slow.tau, rtol=1e-9, atol=1e-12)
+
+
+_FOREIGN_XML = (
+    '<mujoco><size nuserdata="{size}"/><worldbody><body><joint name="j" type="hinge"/>'
+    '<geom size="0.1"/></body></worldbody><actuator><motor joint="j"/></actuator></mujoco>'
+)
+_FOREIGN_RUN = """
+import sys, mujoco
+from vlctrl.sim.compiled import compiled_callback_installed
+model = mujoco.MjModel.from_xml_string(sys.argv[1])
+data = mujoco.MjData(model)
+data.userdata[:] = 1.0
+data.ctrl[:] = 0.5
+with compiled_callback_installed():
+    for _ in range(200):
+        mujoco.mj_step(model, data)
+        garbage = [bytearray(64) for _ in range(500)]  # the heap in use, as a program's is
+print(repr(float(data.qpos[0])))
+"""
+
+
+@pytest.mark.parametrize("size", [10, 100_000])
+def test_a_users_model_steps_as_usual_while_the_callback_is_installed(size: int) -> None:
+    # mjcb_control is one global: every MjData stepped while a continuous run is on calls it,
+    # and the callback reads the whole userdata to find its mark (it once overran its buffer).
+    xml = _FOREIGN_XML.format(size=size)
+    done = subprocess.run(
+        [sys.executable, "-c", _FOREIGN_RUN, xml],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    model = mujoco.MjModel.from_xml_string(xml)
+    data = mujoco.MjData(model)
+    data.ctrl[:] = 0.5
+    mujoco.mj_step(model, data, 200)  # the same steps without the callback
+    assert float(done.stdout) == float(data.qpos[0]) != 0.0
 
 
 def _mean_error_mm(pi: str, dt: float) -> np.ndarray:

@@ -46,6 +46,7 @@ import mujoco
 import numba
 import numpy as np
 from numba import types
+from numba.core import cgutils
 from numba.extending import intrinsic
 from numpy.typing import NDArray
 
@@ -101,6 +102,7 @@ _STATE_USERDATA = int(mujoco.mjtState.mjSTATE_USERDATA)
 
 
 CALLBACK_MARK = 7.0e13 + 1753.0  # userdata[0] of a MjData whose run `control_callback` serves
+_USERDATA_ON_STACK = 16  # `control_callback` reads a userdata up to this long without allocating
 
 # A CallbackContext's array: sizes, the row being stepped, and the addresses of the arrays.
 (
@@ -153,6 +155,27 @@ def _pointer_cast(kind: Any) -> Any:
 
 _float_pointer = _pointer_cast(types.float64)
 _bool_pointer = _pointer_cast(types.boolean)
+
+
+def _stack_floats_typing(typingctx: Any, size: Any) -> Any:  # pragma: no cover - compiled
+    """Room for ``size`` (a literal int) float64 on the calling function's stack, as a pointer.
+
+    For scratch that a compiled function needs on every call: ``np.empty`` would allocate
+    from the heap, with an atomic reference count, each time (in the control callback, at
+    every RK4 stage).
+    """
+    if not isinstance(size, types.IntegerLiteral):
+        return None
+    sig = types.CPointer(types.float64)(size)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        element = context.get_value_type(types.float64)
+        return cgutils.alloca_once(builder, element, size=size.literal_value)
+
+    return sig, codegen
+
+
+_stack_floats: Any = intrinsic(_stack_floats_typing)  # (typed Any: called in compiled code)
 
 
 # Rows of the loop's arrays as numba views without a reference count. A view numba takes of an
@@ -287,7 +310,7 @@ def run_law_rows(  # pragma: no cover - compiled
     window = history.shape[1]
     tips = tip_rec.shape[1] > 0
     seen_is_true = window == 1 and not noisy  # the law's joint positions are the true ones
-    no_diag = np.empty(0)
+    no_diag = _span(t, 0, 0)  # no diagnostics: an empty row, and like the rows no reference count
     for j in range(first, last):
         running = 0
         step = row0 + j
@@ -384,14 +407,20 @@ def _floats(ctx, slot, shape):  # pragma: no cover - compiled
 @numba.cfunc(types.void(types.intp, types.intp), cache=True)
 def control_callback(model_ptr, data_ptr):  # pragma: no cover - compiled, called by MuJoCo
     """MuJoCo's ``mjcb_control``: the continuous law of every active arm at this stage."""
-    if _mj_stateSize(model_ptr, _STATE_USERDATA) < 2:
+    size = _mj_stateSize(model_ptr, _STATE_USERDATA)
+    if size < 2:
         return
-    head = np.empty(2)
+    # mj_getState writes all of the userdata: any MjData stepped while the callback is
+    # installed calls it, including one of the user's own with a longer userdata than ours.
+    if size <= _USERDATA_ON_STACK:
+        head = numba.carray(_stack_floats(_USERDATA_ON_STACK), (size,))
+    else:
+        head = np.empty(size)
     _mj_getState(model_ptr, data_ptr, head.ctypes.data, _STATE_USERDATA)
     if head[0] != CALLBACK_MARK:
         return
     ctx = numba.carray(_float_pointer(np.intp(head[1])), (_CONTEXT_SIZE,))
-    clock = np.empty(1)
+    clock = numba.carray(_stack_floats(1), (1,))
     _mj_getState(model_ptr, data_ptr, clock.ctypes.data, _STATE_TIME)
     arms, links, nu = int(ctx[_ARMS]), int(ctx[_LINKS]), int(ctx[_NU])
     stages = int(ctx[_STAGES])  # half physics steps per control step

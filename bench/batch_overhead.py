@@ -20,6 +20,11 @@ machine:
   ``mj_step`` calls; the call costs about 1 us a row, i.e. under 0.01 us per
   arm-step of 128 arms, so it makes the replay look that much slower.
 
+After them, once per run and not interleaved, ``no physics``: a second shard
+of the same arms runs the same chunks with MuJoCo's step switched off (no
+substeps), i.e. the controller's own cost in the batch: the compiled law, the
+records and the scores, with the arms held where they start.
+
 Prints each one's CPU time per arm-step and the ratios of each run:
 rest / controlled (perf.py's ratio), replay / controlled (what the law, the
 records and the scores cost) and rest / replay (what tracking the reference
@@ -53,7 +58,7 @@ RESULTS = Path(__file__).resolve().parent / "results" / "batch_overhead.json"
 
 
 def one_run(arms: int, duration: float) -> dict[str, float]:
-    """CPU time per arm-step [us] of the three, over every chunk of one run."""
+    """CPU time per arm-step [us] of the three and of the shard without physics, in one run."""
     prepared = batch_scenarios(arms, duration, "rk4")
     for p in prepared:
         p.controller.reset(initial_qpos(p.model), np.zeros(p.model.nv))
@@ -85,8 +90,23 @@ def one_run(arms: int, duration: float) -> dict[str, float]:
             spent["replay"] += time.thread_time() - start
     if not shard.arms.active.all() or not np.array_equal(replay.qpos, shard.data.qpos):
         raise RuntimeError("batch_overhead: the replay did not step the controlled arms' physics")
+    spent["no_physics"] = _without_physics(prepared)
     arm_steps = arms * shard.steps
     return {key: value / arm_steps * 1e6 for key, value in spent.items()}
+
+
+def _without_physics(prepared: list[Any]) -> float:
+    """CPU time [s] of every chunk of a shard of ``prepared`` with no MuJoCo step in its rows."""
+    for p in prepared:
+        p.controller.reset(initial_qpos(p.model), np.zeros(p.model.nv))
+    shard = _Shard(prepared, [p.controller.compiled() for p in prepared])
+    shard.arms.substeps = 0  # the loop's rows then run the law, the records and nothing else
+    with capture_mujoco_warnings():
+        shard.warm_up()
+        start = time.thread_time()
+        for first in range(0, shard.steps, CHUNK_STEPS):
+            shard.run_chunk(first)
+        return time.thread_time() - start
 
 
 def main() -> None:
@@ -109,19 +129,21 @@ def main() -> None:
         "repeats": args.repeats,
         "us_per_arm_step": runs,
         "median": {key: statistics.median(values) for key, values in ratios.items()},
+        "median_no_physics_us": statistics.median(r["no_physics"] for r in runs),
     }
     print(f"one shard of {args.arms} RK4 arms, {args.duration:g} s, CPU time [us per arm-step]")
-    print("  controlled    rest  replay   rest/ctl  replay/ctl  rest/replay")
+    print("  controlled    rest  replay   rest/ctl  replay/ctl  rest/replay   no physics")
     for r in runs:
         print(
             f"  {r['controlled']:10.3f} {r['rest']:7.3f} {r['replay']:7.3f}"
             f"   {r['rest'] / r['controlled']:8.3f}  {r['replay'] / r['controlled']:10.3f}"
-            f"  {r['rest'] / r['replay']:11.3f}"
+            f"  {r['rest'] / r['replay']:11.3f}   {r['no_physics']:10.3f}"
         )
     m = result["median"]
     print(
         f"  median of the runs' ratios: rest/ctl {m['rest_over_controlled']:.3f} (goal >= 0.85), "
-        f"replay/ctl {m['replay_over_controlled']:.3f}, rest/replay {m['rest_over_replay']:.3f}"
+        f"replay/ctl {m['replay_over_controlled']:.3f}, rest/replay {m['rest_over_replay']:.3f}, "
+        f"no physics {result['median_no_physics_us']:.3f} us"
     )
     atomic_write_json(args.out, result)
     print(f"wrote {args.out}")

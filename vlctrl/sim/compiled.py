@@ -310,7 +310,7 @@ def run_law_rows(  # pragma: no cover - compiled
     window = history.shape[1]
     tips = tip_rec.shape[1] > 0
     seen_is_true = window == 1 and not noisy  # the law's joint positions are the true ones
-    no_diag = _span(t, 0, 0)  # no diagnostics: an empty row, and like the rows no reference count
+    no_diag = _span(t, 0, 0)  # diagnostics of a row that records none: empty, no reference count
     for j in range(first, last):
         running = 0
         step = row0 + j

@@ -60,12 +60,7 @@ RESULTS = Path(__file__).resolve().parent / "results" / "batch_overhead.json"
 def one_run(arms: int, duration: float) -> dict[str, float]:
     """CPU time per arm-step [us] of the three and of the shard without physics, in one run."""
     prepared = batch_scenarios(arms, duration, "rk4")
-    for p in prepared:
-        p.controller.reset(initial_qpos(p.model), np.zeros(p.model.nv))
-    laws = [p.controller.compiled() for p in prepared]
-    if not all(laws):
-        raise RuntimeError("batch_overhead: the virtual-link controller has no compiled law")
-    shard = _Shard(prepared, [law for law in laws if law is not None])
+    shard = _fresh_shard(prepared)
     model = shard.model
     rest = mujoco.MjData(model)
     replay = mujoco.MjData(model)
@@ -95,11 +90,19 @@ def one_run(arms: int, duration: float) -> dict[str, float]:
     return {key: value / arm_steps * 1e6 for key, value in spent.items()}
 
 
-def _without_physics(prepared: list[Any]) -> float:
-    """CPU time [s] of every chunk of a shard of ``prepared`` with no MuJoCo step in its rows."""
+def _fresh_shard(prepared: list[Any]) -> _Shard:
+    """A shard of ``prepared`` with compiled laws, every controller reset to the arm's start."""
     for p in prepared:
         p.controller.reset(initial_qpos(p.model), np.zeros(p.model.nv))
-    shard = _Shard(prepared, [p.controller.compiled() for p in prepared])
+    laws = [law for law in (p.controller.compiled() for p in prepared) if law is not None]
+    if len(laws) < len(prepared):
+        raise RuntimeError("batch_overhead: the virtual-link controller has no compiled law")
+    return _Shard(prepared, laws)
+
+
+def _without_physics(prepared: list[Any]) -> float:
+    """CPU time [s] of every chunk of a shard of ``prepared`` with no MuJoCo step in its rows."""
+    shard = _fresh_shard(prepared)
     shard.arms.substeps = 0  # the loop's rows then run the law, the records and nothing else
     with capture_mujoco_warnings():
         shard.warm_up()

@@ -6,9 +6,11 @@ STAMP := $(VENV)/.installed
 
 .PHONY: reproduce test lint bench mutation clean
 
+# --no-compile: pip byte-compiles every module it installs otherwise, over a minute of a fresh
+# make test (133 s against 56 s here); Python compiles the modules a run imports as it imports them.
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/python -m pip install --quiet --no-compile -e '.[dev]'
 	touch $(STAMP)
 
 ## make reproduce: the paper's three cases, report in results/reproduction/report.md
@@ -33,7 +35,7 @@ bench: $(STAMP)
 MUTATION_EVERY ?= 4
 KERNEL_EVERY ?= 8
 mutation: $(STAMP)
-	$(BIN)/python -m pip install --quiet -e '.[dev,mutation]'
+	$(BIN)/python -m pip install --quiet --no-compile -e '.[dev,mutation]'
 	rm -rf mutants
 	$(BIN)/python tools/mutation_sample.py $(MUTATION_EVERY) > mutants.txt
 	NUMBA_CACHE_DIR=$(CURDIR)/mutants/.numba-cache nice -n 10 $(BIN)/mutmut run --max-children 2 $$(cat mutants.txt)

@@ -51,33 +51,3 @@ def test_tip_pi_for_builds_the_pi_the_spec_names(kind: str, cls: type) -> None:
     pi = tip_pi_for(spec, 0.01)
     assert isinstance(pi, cls)
     assert (pi.kp, pi.ki, pi.dt) == (4.0, 6.0, 0.01)
-
-
-def test_an_unnormalised_discrete_tf_gives_the_same_gains(monkeypatch: pytest.MonkeyPatch) -> None:
-    # python-control returns z - 1 with a unit leading coefficient; the read-off must not rely on it
-    import control
-
-    c2d = control.c2d
-
-    def scaled(*args: object, **kwargs: object) -> control.TransferFunction:
-        discrete = c2d(*args, **kwargs)
-        num, den = discrete.num[0][0], discrete.den[0][0]
-        return control.tf(3.0 * num, 3.0 * den, discrete.dt)
-
-    expected = DiscretePI.from_gains(2.0, 8.0, 0.25)
-    monkeypatch.setattr(control, "c2d", scaled)
-    pi = DiscretePI.from_gains(2.0, 8.0, 0.25)
-    assert pi.direct == pytest.approx(expected.direct, rel=1e-12)
-    assert pi.integral_gain == pytest.approx(expected.integral_gain, rel=1e-12)
-
-
-@pytest.mark.parametrize("den", [[1.0, -0.5], [1.0, -1.0, 0.0]])
-def test_a_denominator_other_than_z_minus_one_is_refused(
-    monkeypatch: pytest.MonkeyPatch, den: list[float]
-) -> None:
-    # either a pole other than z = 1 or another order: the read-off of b0, b1 would be wrong
-    import control
-
-    monkeypatch.setattr(control, "c2d", lambda *args, **kwargs: control.tf([1.0, 0.0], den, 0.25))
-    with pytest.raises(ConfigError, match="unexpected discretised PI denominator"):
-        DiscretePI.from_gains(2.0, 8.0, 0.25)

@@ -1,4 +1,5 @@
-"""The PI of Fig. 8: Kp + Ki/s by the bilinear (Tustin) rule, checked against the hand recursion.
+"""The PI of Fig. 8: Kp + Ki/s by the bilinear (Tustin) rule, checked against the hand recursion
+and against python-control's ``c2d``, whose arithmetic `DiscretePI.from_gains` follows.
 
 With s -> (2/dt)(z - 1)/(z + 1), C(z) = Kp + Ki (dt/2)(z + 1)/(z - 1), so
 U(z)(1 - z^-1) = [(Kp + Ki dt/2) + (Ki dt/2 - Kp) z^-1] E(z), that is
@@ -10,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from vlctrl.control.pi import DiscretePI
 
@@ -41,8 +44,8 @@ def test_outputs_follow_the_tustin_difference_equation(kp: float, ki: float, dt:
         expected = tustin_by_hand(kp, ki, dt, [float(v) for v in errors[:, axis]])
         np.testing.assert_allclose(np.array(outputs)[:, axis], expected, rtol=1e-11, atol=1e-15)
     # the realisation's constants are the hand coefficients: d = Kp + Ki dt/2, g = Ki
-    assert pi.direct == pytest.approx(kp + ki * dt / 2, rel=1e-12)
-    assert pi.integral_gain == pytest.approx(ki, rel=1e-12)
+    assert pi.direct == pytest.approx(kp + ki * dt / 2, rel=1e-15)
+    assert pi.integral_gain == ki
     num, den = pi.transfer_function().num[0][0], pi.transfer_function().den[0][0]
     np.testing.assert_allclose(num, [kp + ki * dt / 2, ki * dt / 2 - kp], rtol=1e-11)
     np.testing.assert_allclose(den, [1.0, -1.0])
@@ -62,3 +65,55 @@ def test_step_response_integrates_the_error() -> None:
 def test_zero_integral_gain_is_a_pure_gain() -> None:
     pi = DiscretePI.from_gains(3.0, 0.0, 1e-3)
     assert float(pi.output(2.0, 100.0)) == 6.0
+
+
+def c2d_read_off(kp: float, ki: float, dt: float) -> tuple[float, float]:
+    """d and g of ``control.c2d(Kp + Ki/s, dt, "tustin")`` = (b0 z + b1)/(z - 1).
+
+    d = b0 and g = (b0 + b1)/dt, the read-off earlier versions of `DiscretePI` made.
+    """
+    import control
+
+    discrete = control.c2d(control.tf([kp, ki], [1.0, 0.0]), dt, method="tustin")
+    lead = discrete.den[0][0][0]
+    num = np.atleast_1d(np.squeeze(discrete.num[0][0])) / lead
+    den = np.atleast_1d(np.squeeze(discrete.den[0][0])) / lead
+    assert den.tolist() == [1.0, -1.0]
+    return float(num[0]), (float(num[0]) + float(num[1])) / dt
+
+
+EPS = 2.0**-52
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    kp=st.one_of(st.just(0.0), st.floats(1e-6, 1e7)),
+    ki=st.floats(1e-6, 1e10),
+    dt=st.floats(1e-6, 0.1),
+)
+def test_the_gains_are_python_controls_c2d_within_its_rounding(
+    kp: float, ki: float, dt: float
+) -> None:
+    # c2d (scipy's cont2discrete and ss2tf) forms b0 as 1 + (b0 - 1), and b0 + b1 from
+    # numbers of order max(1, b0): each is off by an eps or two of max(1, b0)
+    pi = DiscretePI.from_gains(kp, ki, dt)
+    d, g = c2d_read_off(kp, ki, dt)
+    scale = max(1.0, abs(d))
+    assert abs(pi.direct - d) <= 2 * EPS * scale
+    assert abs(pi.integral_gain - g) * dt <= 4 * EPS * scale
+
+
+@pytest.mark.parametrize(("kp", "ki"), [(0.5, 0.01), (150.0, 1e6), (3.2, 2.1e3)])
+def test_the_papers_and_the_tuned_gains_agree_with_c2d(kp: float, ki: float) -> None:
+    pi = DiscretePI.from_gains(kp, ki, 1e-4)
+    d, g = c2d_read_off(kp, ki, 1e-4)
+    assert pi.direct == d  # exactly, for these
+    assert pi.integral_gain == pytest.approx(g, rel=1e-10)  # Table III's: 2.9e-11 apart
+
+
+def test_a_tiny_integral_gain_is_kept_exactly() -> None:
+    # Ki dt = 1e-16: c2d's g is 11 % off here (and 0 for Kp = 0, whose tf cancels)
+    for kp in (1.0, 0.0):
+        pi = DiscretePI.from_gains(kp, 1e-12, 1e-4)
+        assert pi.integral_gain == 1e-12
+        assert pi.direct == kp + 0.5e-16

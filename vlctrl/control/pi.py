@@ -3,8 +3,8 @@
 Section IV: e = v_ref - v_tip, F = Kp*e + Ki*integral(e dt).
 
 - `DiscretePI` (``pi = "tustin"``, the default): the transfer function
-  Kp + Ki/s discretised at the control step with the bilinear (Tustin) rule by
-  `control.c2d`, run in the realisation whose state is the running integral of
+  Kp + Ki/s discretised at the control step with the bilinear (Tustin) rule
+  (`DiscretePI.from_gains`), run in the realisation whose state is the running integral of
   the error (so that the state logged as "integral" is in metres, not in a
   realisation's arbitrary units), its output held over the step: what a
   digital controller at 10 kHz runs.
@@ -30,8 +30,9 @@ if TYPE_CHECKING:
 
     from vlctrl.scenario.specs import ControllerSpec
 
-# python-control is imported where it is used: it costs ~2 s (scipy.signal, pyplot), which
-# commands that run nothing (list, model, inspect) should not pay.
+# python-control is imported only where it is used (the transfer functions below, for checks
+# and the reproduction's loop analysis): it costs ~3.7 s (scipy.signal, pyplot), which a run
+# should not pay.
 
 __all__ = ["PI", "ContinuousPI", "DiscretePI", "pi_transfer_function", "tip_pi_for"]
 
@@ -67,21 +68,20 @@ class DiscretePI:
 
     @classmethod
     def from_gains(cls, kp: float, ki: float, dt: float) -> DiscretePI:
-        """Discretise Kp + Ki/s at ``dt`` with python-control and read off d and g."""
+        """Discretise Kp + Ki/s at ``dt`` by Tustin's rule: d = Kp + Ki dt/2, g = Ki.
+
+        With s -> (2/dt)(z - 1)/(z + 1), C(z) = (b0 z + b1)/(z - 1) with b0 = Kp + Ki dt/2
+        and b1 = Ki dt/2 - Kp (tests/test_pi.py works the difference equation by hand), so
+        d = b0 and g = (b0 + b1)/dt = Ki. Written out rather than read off
+        ``control.c2d``, which earlier versions did: c2d goes through the state space and
+        back (scipy's ``cont2discrete``), and its g carries a rounding error of about
+        eps/(Ki dt) relative (3e-11 for Table III's Ki = 0.01 at dt = 1e-4, 11 % for
+        Ki = 1e-12), while importing python-control costs a run ~3.7 s of start-up.
+        tests/test_pi.py holds these to c2d's within that rounding.
+        """
         if dt <= 0:
             raise ConfigError(f"PI sample time must be positive, got {dt}")
-        if ki == 0.0:  # the tf would cancel to a pure gain; no integrator to discretise
-            return cls(kp=kp, ki=ki, dt=dt, direct=kp, integral_gain=0.0)
-        import control
-
-        discrete = control.c2d(pi_transfer_function(kp, ki), dt, method="tustin")
-        num = np.atleast_1d(np.squeeze(discrete.num[0][0])) / discrete.den[0][0][0]
-        den = np.atleast_1d(np.squeeze(discrete.den[0][0])) / discrete.den[0][0][0]
-        # (b0 z + b1) / (z - 1): b0 is the direct term, b0 + b1 = Ki*dt the integral step.
-        if den.shape != (2,) or not np.isclose(den[1], -1.0):
-            raise ConfigError(f"unexpected discretised PI denominator {den}")
-        b0, b1 = float(num[0]), float(num[1])
-        return cls(kp=kp, ki=ki, dt=dt, direct=b0, integral_gain=(b0 + b1) / dt)
+        return cls(kp=kp, ki=ki, dt=dt, direct=kp + 0.5 * (ki * dt), integral_gain=ki)
 
     @property
     def integral_step(self) -> float:

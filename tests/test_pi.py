@@ -9,6 +9,8 @@ U(z)(1 - z^-1) = [(Kp + Ki dt/2) + (Ki dt/2 - Kp) z^-1] E(z), that is
 
 from __future__ import annotations
 
+from typing import Any, cast
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -117,3 +119,21 @@ def test_a_tiny_integral_gain_is_kept_exactly() -> None:
         pi = DiscretePI.from_gains(kp, 1e-12, 1e-4)
         assert pi.integral_gain == 1e-12
         assert pi.direct == kp + 0.5e-16
+
+
+def test_a_run_with_no_proportional_gain_and_a_tiny_integral_one_completes() -> None:
+    # Kp = 0, Ki dt = 1e-16: the c2d read-off of earlier versions failed here (IndexError)
+    from helpers import short_scenario
+
+    from vlctrl.sim.runner import prepare, run_prepared
+
+    prepared = prepare(
+        short_scenario(
+            controller={"gains": {"kp": 0.0, "ki": 1e-12}}, sim={"duration": 0.05, "window": [0.02]}
+        )
+    )
+    pi = cast(Any, prepared.controller).pi
+    assert (pi.direct, pi.integral_gain) == (0.5e-16, 1e-12)
+    recording = run_prepared(prepared)
+    assert recording.status == "completed"
+    assert np.all(np.abs(recording.tau) < 1e-12)  # the PI's force is ~Ki * (1e-5 m) at most

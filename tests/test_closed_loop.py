@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
 import pytest
 from helpers import short_scenario
 
+from vlctrl.control.base import Controller, FloatArray
 from vlctrl.results.metrics import compute_metrics, window_mask
+from vlctrl.sim.batch import run_batch
 from vlctrl.sim.loop import ListRecorder, Recording, Sample, run_closed_loop
-from vlctrl.sim.runner import prepare, run_scenario
+from vlctrl.sim.runner import prepare, run_prepared, run_scenario
 
 
 @pytest.mark.parametrize("compiled", [True, False])
@@ -83,6 +86,45 @@ def test_divergence_stops_the_run_and_is_reported(compiled: bool) -> None:
     assert 0 < recording.steps < 5000
     assert "t = " in recording.reason
     assert np.all(np.isfinite(recording.q))
+
+
+class TurnsNonFinite(Controller):
+    """A Python controller whose torque is NaN from its call ``after + 1`` on."""
+
+    name = "turns-non-finite"
+
+    def __init__(self, after: int) -> None:
+        self.after = after
+        self.calls = 0
+
+    def reset(self, q: FloatArray, qd: FloatArray) -> None:
+        self.calls = 0
+
+    def torques(self, t: float, q: FloatArray, qd: FloatArray) -> FloatArray:
+        self.calls += 1
+        return np.full(np.shape(q), np.nan if self.calls > self.after else 1e-4)
+
+
+def test_the_python_loop_stops_an_arm_on_its_controllers_non_finite_torque() -> None:
+    # the row is judged before MuJoCo sees it: stopped at row 50 for the torque, not a row later
+    # for MuJoCo's warning about the ctrl; in a batch, alone and without disturbing the others
+    sim = {"duration": 0.02, "window": [0.01]}
+    single = run_prepared(prepare(short_scenario(sim=sim), controller=TurnsNonFinite(50)))
+    assert (single.status, single.steps) == ("diverged", 50)
+    assert single.reason == "controller returned a non-finite torque at t = 0.0050 s"
+    runs = run_batch(
+        [
+            prepare(short_scenario(sim=sim), controller=TurnsNonFinite(50)),
+            prepare(short_scenario(sim=sim), controller=TurnsNonFinite(10**9)),
+        ]
+    )
+    (alone,) = run_batch([prepare(short_scenario(sim=sim), controller=TurnsNonFinite(10**9))])
+    assert [run.mode for run in runs] == ["batched", "batched"]
+    assert runs[0].metrics.reason == single.reason
+    assert alone.metrics.status == "completed"
+    assert dataclasses.replace(runs[1].metrics, wall_time_s=0) == dataclasses.replace(
+        alone.metrics, wall_time_s=0
+    )
 
 
 @dataclass

@@ -396,11 +396,16 @@ class ArmSet:
     ) -> tuple[int, bool]:
         links = self.links
         plain = self.history.shape[1] == 1 and not noise[0].shape[1]
+        # Fixed for the call: what changes only when an arm stops is recomputed then.
+        lowest = -self.limits
+        pushed = np.flatnonzero(self.tip_body >= 0).tolist()
+        active = np.flatnonzero(self.active).tolist()
+        everyone = len(active) == self.arms
+        warned = int(self.warnings.sum())
         for j in range(first, last):
             time_j = float(t[j])
             q_rec[:, j] = self.qpos
             qd_rec[:, j] = self.qvel
-            active = np.flatnonzero(self.active).tolist()
             if self.continuous:
                 for b in active:
                     self.controllers[b].set_continuous_state(self.act[b])
@@ -423,22 +428,28 @@ class ArmSet:
             # every arm's row at once, as `run_law_rows` judges each (inactive rows are unused)
             rows = tau_rec[:, j]
             finite = np.isfinite(rows.sum(axis=1))
-            np.clip(rows, -self.limits, self.limits, out=rows)
-            huge = finite & ~np.all(np.abs(rows) <= MJ_MAXVAL, axis=1)
-            for b in np.flatnonzero(self.active & (~finite | (self.isolate & huge))).tolist():
-                self.stop_row[b] = j
-                self.redo[b] = self.isolate and bool(huge[b])
-                self.stop(np.arange(self.arms) == b)
-            if not self.active.any():
+            np.clip(rows, lowest, self.limits, out=rows)
+            if not finite.all() or (self.isolate and not np.all(np.abs(rows) <= MJ_MAXVAL)):
+                huge = finite & ~np.all(np.abs(rows) <= MJ_MAXVAL, axis=1)
+                for b in np.flatnonzero(self.active & (~finite | (self.isolate & huge))).tolist():
+                    self.stop_row[b] = j
+                    self.redo[b] = self.isolate and bool(huge[b])
+                    self.stop(np.arange(self.arms) == b)
+                active = np.flatnonzero(self.active).tolist()
+                everyone = len(active) == self.arms
+            if not active:
                 return j, False
-            self.ctrl[:, :links] = np.where(self.active[:, None], tau_rec[:, j], 0.0)
-            for b in np.flatnonzero(self.tip_body >= 0).tolist():
+            if everyone:
+                self.ctrl[:, :links] = rows
+            else:
+                self.ctrl[:, :links] = np.where(self.active[:, None], rows, 0.0)
+            for b in pushed:
                 fx, fy, start, end = self.pushes[b]
                 on = start <= time_j < end
                 self.xfrc[self.tip_body[b], :2] = (fx, fy) if on else (0.0, 0.0)
-            before = int(self.warnings.sum())
             mujoco.mj_step(self.model, self.data, self.substeps)
-            if int(self.warnings.sum()) != before:
+            before, warned = warned, int(self.warnings.sum())
+            if warned != before:
                 return j + 1, True
         return last, False
 

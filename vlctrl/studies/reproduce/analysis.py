@@ -37,7 +37,7 @@ from numpy.typing import NDArray
 
 from vlctrl.arm.kinematics import reach, tip_jacobian, tip_position, tip_velocity
 from vlctrl.arm.model import build_model, reset_to_initial
-from vlctrl.control.pi import DiscretePI
+from vlctrl.control.pi import DiscretePI, pi_transfer_function
 from vlctrl.control.tip_pi import TipPIController
 from vlctrl.references.trajectories import (
     EIGHT_DEFAULT_F0,
@@ -280,7 +280,7 @@ def analyse_loop(scenario: Scenario, arm: LinearArm | None = None) -> LoopAnalys
     plant_d = control.ss(
         arm.a_discrete, arm.b_discrete @ tmap, arm.jacobian, np.zeros((2, 2)), arm.dt
     )
-    pi_c = control.tf([gains.kp, gains.ki], [1.0, 0.0])
+    pi_c = pi_transfer_function(gains.kp, gains.ki)
     margins: list[dict[str, float]] = []
     bandwidth: dict[str, float] = {}
     for i in range(2):

@@ -1,5 +1,5 @@
 """The PI of Fig. 8: Kp + Ki/s by the bilinear (Tustin) rule, checked against the hand recursion
-and against python-control's ``c2d``, whose arithmetic `DiscretePI.from_gains` follows.
+and against python-control's ``c2d`` (which earlier versions read the coefficients off).
 
 With s -> (2/dt)(z - 1)/(z + 1), C(z) = Kp + Ki (dt/2)(z + 1)/(z - 1), so
 U(z)(1 - z^-1) = [(Kp + Ki dt/2) + (Ki dt/2 - Kp) z^-1] E(z), that is
@@ -114,7 +114,8 @@ def test_the_papers_and_the_tuned_gains_agree_with_c2d(kp: float, ki: float) -> 
 
 
 def test_a_tiny_integral_gain_is_kept_exactly() -> None:
-    # Ki dt = 1e-16: c2d's g is 11 % off here (and 0 for Kp = 0, whose tf cancels)
+    # Ki dt = 1e-16: c2d's g is 11 % off here with Kp = 1, and with Kp = 0 its numerator
+    # loses the z term (the old read-off failed on it)
     for kp in (1.0, 0.0):
         pi = DiscretePI.from_gains(kp, 1e-12, 1e-4)
         assert pi.integral_gain == 1e-12

@@ -28,7 +28,9 @@ records and the scores, with the arms held where they start.
 Prints each one's CPU time per arm-step and the ratios of each run:
 rest / controlled (perf.py's ratio), replay / controlled (what the law, the
 records and the scores cost) and rest / replay (what tracking the reference
-costs MuJoCo itself over straight arms at rest).
+costs MuJoCo itself over straight arms at rest). Writes them to
+``bench/results/batch_overhead.json`` (``--out``) and appends one row to
+``bench/results/history.jsonl`` (``--history``, see ``bench/history.py``).
 
     python bench/batch_overhead.py [--arms 128] [--duration 1.0] [--repeats 5]
 """
@@ -46,6 +48,7 @@ import mujoco
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from history import HISTORY, append_row, make_row
 from perf import batch_scenarios, machine
 
 from vlctrl.arm.model import initial_qpos
@@ -118,6 +121,9 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=1.0, help="simulated time per run [s]")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--out", type=Path, default=RESULTS)
+    parser.add_argument(
+        "--history", type=Path, default=HISTORY, help="the file the run's row is appended to"
+    )
     args = parser.parse_args()
     runs = [one_run(args.arms, args.duration) for _ in range(args.repeats)]
     ratios: dict[str, list[float]] = {
@@ -149,7 +155,9 @@ def main() -> None:
         f"no physics {result['median_no_physics_us']:.3f} us"
     )
     atomic_write_json(args.out, result)
-    print(f"wrote {args.out}")
+    figures = {key: value for key, value in result.items() if key != "machine"}
+    append_row(make_row("bench/batch_overhead.py", figures), args.history)
+    print(f"wrote {args.out}; a row appended to {args.history}")
 
 
 if __name__ == "__main__":

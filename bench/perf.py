@@ -40,7 +40,9 @@ Each figure is the median of ``--repeats`` repetitions (the bond-graph
 reference, which takes seconds, of ``--reference-repeats``). The table is
 printed and written, with the machine, the versions and the load average
 before and after, to ``bench/results/perf.json`` (``--out``), which this
-script owns and rewrites on every run. A row whose piece is missing
+script owns and rewrites on every run; the same figures are appended as one
+row (commit, date, machine, versions) to ``bench/results/history.jsonl``
+(``--history``, see ``bench/history.py``). A row whose piece is missing
 (MCAP logging, the bond-graph reference) says "not available".
 
     python bench/perf.py [--repeats 5] [--arms 256] [--quick] [--skip-reference] [--skip-variants]
@@ -63,6 +65,7 @@ from typing import Any
 import mujoco
 import numba
 import numpy as np
+from history import HISTORY, append_row, make_row
 
 from vlctrl.arm.model import initial_qpos, reset_to_initial
 from vlctrl.control.kernels import tip_pi_law
@@ -422,6 +425,9 @@ def main() -> None:
         help="leave out the continuous-PI and conditions rows (most of the run's time)",
     )
     parser.add_argument("--out", type=Path, default=RESULTS)
+    parser.add_argument(
+        "--history", type=Path, default=HISTORY, help="the file the run's row is appended to"
+    )
     args = parser.parse_args()
     repeats = max(1, args.repeats)
     duration = 0.2 if args.quick else 2.0
@@ -489,8 +495,10 @@ def main() -> None:
         "reference_wall_time_s_for_2s": reference,
     }
     atomic_write_json(args.out, result)
+    figures = {key: value for key, value in result.items() if key != "machine"}
+    append_row(make_row("bench/perf.py", figures), args.history)
     print_table(result)
-    print(f"\nwritten to {args.out}")
+    print(f"\nwritten to {args.out}; a row appended to {args.history}")
 
 
 def print_table(r: dict[str, Any]) -> None:

@@ -6,8 +6,8 @@ STAMP := $(VENV)/.installed
 
 .PHONY: reproduce test lint bench mutation clean
 
-# --no-compile: pip byte-compiles every module it installs otherwise, over a minute of a fresh
-# make test (133 s against 56 s here); Python compiles the modules a run imports as it imports them.
+# --no-compile: pip would otherwise byte-compile every module it installs, most of which no run
+# imports; Python compiles the modules a run imports as it imports them (docs/performance.md).
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --no-compile -e '.[dev]'
@@ -29,8 +29,8 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python bench/perf.py
 
-## make mutation: the mutation check of the core (docs/mutation.md), about 2 h on 2 shared
-## cores; never part of `make test`. MUTATION_EVERY=K runs every K-th mutmut mutant (1: all),
+## make mutation: the mutation check of the core (docs/mutation.md, which gives its run time);
+## never part of `make test`. MUTATION_EVERY=K runs every K-th mutmut mutant (1: all),
 ## KERNEL_EVERY=K every K-th cosmic-ray mutant of the numba kernels (each costs a compile).
 MUTATION_EVERY ?= 4
 KERNEL_EVERY ?= 8

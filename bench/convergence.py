@@ -1,4 +1,4 @@
-"""Convergence check behind the default integrator and step (README: "Step and integrator").
+"""Convergence check behind the default integrator and step (docs/integrator.md).
 
 For every trajectory of the paper (circle, eight, knot), both gain sets
 (paper, tuned) and three MuJoCo integrators, it runs the 3-link arm for 3 s at

@@ -934,8 +934,7 @@ def simulate_reference(
         rtol, atol: Solver tolerances (atol in each state's unit: kg m^2/s, rad, m).
         pad_stiffness, pad_damping: See `arm_graph` (pads only).
         method: ``LSODA`` (default: it switches to BDF where the stiff pads
-            need it, and was the fastest for both formulations here), ``Radau``
-            or ``BDF``.
+            need it, and runs non-stiff methods elsewhere), ``Radau`` or ``BDF``.
 
     Returns:
         The states at the control steps t_k = k dt, k = 0 .. steps-1.

@@ -31,8 +31,8 @@ if TYPE_CHECKING:
     from vlctrl.scenario.specs import ControllerSpec
 
 # python-control is imported only where it is used (the transfer functions below, for checks
-# and the reproduction's loop analysis): it costs ~3.7 s (scipy.signal, pyplot), which a run
-# should not pay.
+# and the reproduction's loop analysis): importing it loads scipy.signal and pyplot, seconds of
+# start-up a run should not pay (docs/performance.md).
 
 __all__ = ["PI", "ContinuousPI", "DiscretePI", "pi_transfer_function", "tip_pi_for"]
 
@@ -55,8 +55,8 @@ class DiscretePI:
         kp: Proportional gain [N/(m/s)].
         ki: Integral gain [N/m].
         dt: Sample time [s].
-        direct: d [N/(m/s)], from the discrete transfer function's numerator.
-        integral_gain: g [N/m], from the same.
+        direct: d = Kp + Ki dt/2 [N/(m/s)], the discrete transfer function's b0.
+        integral_gain: g = Ki [N/m], (b0 + b1)/dt of the same.
     """
 
     kp: float
@@ -73,11 +73,11 @@ class DiscretePI:
         With s -> (2/dt)(z - 1)/(z + 1), C(z) = (b0 z + b1)/(z - 1) with b0 = Kp + Ki dt/2
         and b1 = Ki dt/2 - Kp (tests/test_pi.py works the difference equation by hand), so
         d = b0 and g = (b0 + b1)/dt = Ki. Written out rather than read off
-        ``control.c2d``, which earlier versions did: c2d goes through the state space and
-        back (scipy's ``cont2discrete``), and its g carries a rounding error of about
-        eps/(Ki dt) relative (3e-11 for Table III's Ki = 0.01 at dt = 1e-4, 11 % for
-        Ki = 1e-12), while importing python-control costs a run ~3.7 s of start-up.
-        tests/test_pi.py holds these to c2d's within that rounding.
+        ``control.c2d``: c2d goes through the state space and back (scipy's
+        ``cont2discrete``), so its g carries a rounding error of about eps/(Ki dt) relative,
+        which grows without bound as Ki dt shrinks, and importing python-control would add
+        its start-up to every run. tests/test_pi.py holds these to c2d's within that
+        rounding.
         """
         if dt <= 0:
             raise ConfigError(f"PI sample time must be positive, got {dt}")

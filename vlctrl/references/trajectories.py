@@ -4,7 +4,7 @@ Every trajectory starts at the arm's initial tip, so that the closed loop
 starts with zero position error (the paper's Fig. 11/13/15 errors start at 0).
 The paper's printed coordinates for the figure-eight and the knot sit about
 1 m from the base, far outside the 0.132 m reach of its own arm; both are
-scaled here to a 0.01 m amplitude, as its circle is. See the README's errata.
+scaled here to a 0.01 m amplitude, as its circle is. See docs/trajectories.md.
 
 Registered trajectories (``TRAJECTORIES``): ``circle``, ``eight``, ``knot``,
 ``csv``. Each factory takes the parameter mapping of a scenario's

@@ -69,8 +69,8 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 
-# 200 Hz: a 5 s run logs 0.65 MB and costs 1.1-1.3x the run without logging
-# (bench/logging_overhead.py; numbers in docs/inspect.md).
+# 200 Hz: every 50th step at the default dt, a log small and cheap beside the run it records
+# (bench/logging_overhead.py measures size and cost against the rate; docs/inspect.md).
 DEFAULT_LOG_RATE_HZ = 200.0
 SCENE_PERIOD_S = 1.0  # how often /scene is sent again [s of simulation time]
 PATH_POINTS = 600  # points of the reference path drawn in /scene
@@ -121,8 +121,9 @@ def _stamp(ns: int) -> dict[str, int]:
 
 
 def _encode(message: dict[str, Any]) -> bytes:
-    # orjson: ~20x faster than json here (it sets the logging overhead); it writes the shortest
-    # repr that round-trips each float, and NaN/Inf (never expected from a finished step) as null.
+    # orjson rather than json: encoding sets the logging overhead, and orjson is the faster
+    # encoder; it writes the shortest repr that round-trips each float, and NaN/Inf (never
+    # expected from a finished step) as null.
     return orjson.dumps(message)
 
 

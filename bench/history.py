@@ -14,8 +14,9 @@ named by hash. A row is one JSON object on one line:
 - ``versions``: python, mujoco, numba, numpy and vlctrl (null for one not installed);
 - ``figures``: what the script printed, as the script's own JSON holds it.
 
-Rows converted from earlier result files also carry ``source`` (where the figures came
-from) and ``note``. Read the file with `read_rows`.
+Rows converted from earlier result files and docs tables also carry ``source`` (where the
+figures came from) and ``note``. Read the file with `read_rows`; ``python bench/history.py``
+prints one line per row: date, commit, script and its headline figures.
 """
 
 from __future__ import annotations
@@ -120,3 +121,46 @@ def read_rows(path: Path = HISTORY) -> list[dict[str, Any]]:
     """Every row of ``path``, oldest first."""
     text = path.read_text(encoding="utf-8")
     return [json.loads(line) for line in text.splitlines() if line.strip()]
+
+
+# The figures `summary` prints for each script's rows, by key path in ``figures``.
+HEADLINES: dict[str, tuple[tuple[str, ...], ...]] = {
+    "bench/perf.py": (("closed_loop_over_bare",), ("batched_over_bare_batched",)),
+    "bench/batch_overhead.py": (("median", "rest_over_controlled"), ("median_no_physics_us",)),
+}
+
+
+def _get(figures: dict[str, Any], path: tuple[str, ...]) -> Any:
+    """``figures[path[0]][path[1]]...``, or None where a key is missing."""
+    value: Any = figures
+    for key in path:
+        value = value.get(key) if isinstance(value, dict) else None
+    return value
+
+
+def summary(rows: list[dict[str, Any]]) -> list[str]:
+    """One line per row: date, commit, script and its headline figures.
+
+    The headline figures are those `HEADLINES` names for the row's script, where the row has
+    them; else its first two figures that are numbers or text.
+    """
+    lines = []
+    for row in rows:
+        shown = []
+        paths = [p for p in HEADLINES.get(row["script"], ()) if _get(row["figures"], p) is not None]
+        if not paths:
+            plain = [k for k, v in row["figures"].items() if isinstance(v, int | float | str)]
+            paths = [(key,) for key in plain[:2]]
+        for path in paths:
+            value = _get(row["figures"], path)
+            if value is not None:
+                text = f"{value:.3g}" if isinstance(value, float) else str(value)
+                shown.append(f"{path[-1]} {text}")
+        commit_id = (row.get("commit") or "-")[:7]
+        lines.append(f"{row['date']}  {commit_id:7s}  {row['script']}  {', '.join(shown)}".rstrip())
+    return lines
+
+
+if __name__ == "__main__":
+    for line in summary(read_rows()):
+        print(line)

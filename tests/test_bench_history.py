@@ -62,3 +62,19 @@ def test_the_stored_history_is_one_json_row_per_line_oldest_first() -> None:
 def test_no_result_file_is_named_by_a_commit() -> None:
     named = [p.name for p in RESULTS.iterdir() if re.search(r"-[0-9a-f]{7,40}\.json$", p.name)]
     assert named == []
+
+
+def test_the_summary_gives_each_row_its_headline_figures() -> None:
+    perf = {"repeats": 5, "closed_loop_over_bare": 0.955, "batched_over_bare_batched": 0.862}
+    rows = [
+        history.make_row("bench/perf.py", perf, argv=[]),
+        history.make_row("scratch", {"a": "1-2", "b": 3, "c": 4, "d": {"e": 5}}, argv=[]),
+        history.make_row("bench/batch_overhead.py", {"rest_over_controlled": "0.77-0.80"}, argv=[]),
+    ]
+    perf_line, scratch_line, partial_line = history.summary(rows)
+    assert partial_line.endswith("bench/batch_overhead.py  rest_over_controlled 0.77-0.80")
+    assert perf_line.endswith(
+        "bench/perf.py  closed_loop_over_bare 0.955, batched_over_bare_batched 0.862"
+    )
+    assert scratch_line.endswith("scratch  a 1-2, b 3")
+    assert perf_line.split()[:2] == [rows[0]["date"], (rows[0]["commit"] or "-")[:7]]

@@ -122,7 +122,7 @@ def test_the_quick_matrix_has_nominal_payload_and_noise_for_every_controller() -
         ("speeds = [10, 10.0]\n", "speeds lists 10 rad/s twice"),
         ('conditions = ["noise", "noise"]\n', "conditions lists 'noise' twice"),
         ("[condition.nominal]\npayload_kg = 1\n", "built in"),
-        ("[condition.x]\nwind = 1\n", "[condition.x] unknown key 'wind'"),
+        ("[condition.x]\nwind = 1\n", "[condition.x]: unknown key 'wind'"),
         ("[condition.x]\nspeed_rad_s = 3\n", "give speeds with the speeds axis instead"),
         ("[condition.x]\npayload_kg = -1\n", "payload_kg must be non-negative"),
         ("[condition.x]\ndelay_steps = 1.5\n", "delay_steps must be a non-negative integer"),

@@ -43,6 +43,9 @@ from vlctrl.scenario.specs import (
 __all__ = [
     "MAX_TOML_BYTES",
     "absolute_path",
+    "arm_from_mapping",
+    "check_keys",
+    "conditions_from_mapping",
     "default_gain_set",
     "load_scenario_file",
     "load_toml_file",
@@ -349,3 +352,30 @@ def _check_speed(trajectory: TrajectorySpec, conditions: Conditions, where: str)
             f"{where} speed_rad_s sets the {trajectory.name}'s {', '.join(keys)}, which "
             f"[trajectory.params] also sets ({both[0]}): give one or the other"
         )
+
+
+# -- the tables other configs share with scenarios (the bench's presets and matrices) --------
+
+
+def check_keys(data: Mapping[str, Any], allowed: Sequence[str] | set[str], where: str) -> None:
+    """ConfigError naming the first key of ``data`` (sorted) not in ``allowed``, and the valid ones.
+
+    The message is a scenario's: ``WHERE: unknown key 'k' (valid: a, b)``.
+    """
+    _check_keys(data, set(allowed), where)
+
+
+def arm_from_mapping(data: Mapping[str, Any], *, where: str) -> ArmParams:
+    """An `ArmParams` from the keys of a scenario's ``[arm]`` table, checked as a scenario's.
+
+    ``where`` (the file and table) starts every error message.
+    """
+    return _arm_from(data, where)
+
+
+def conditions_from_mapping(data: Mapping[str, Any], *, where: str) -> Conditions:
+    """`Conditions` from the keys of a scenario's ``[conditions]`` table, checked as a scenario's.
+
+    ``where`` (the file and table) starts every error message.
+    """
+    return _conditions_from(data, where)

@@ -13,8 +13,18 @@ from vlctrl.cli import main
 from vlctrl.control.registry import controller_names
 from vlctrl.errors import ConfigError
 from vlctrl.scenario.gains import GAIN_SPACES
+from vlctrl.scenario.specs import Conditions
 from vlctrl.sim.runner import prepare
-from vlctrl.studies.bench import ARMS, BENCH_TRAJECTORIES, full_matrix, plan, quick_matrix
+from vlctrl.studies.bench import (
+    ARMS,
+    BENCH_TRAJECTORIES,
+    CONDITIONS,
+    BenchMatrix,
+    full_matrix,
+    plan,
+    quick_matrix,
+)
+from vlctrl.studies.bench.presets import load_arms, load_conditions
 
 SHORT = ["--duration", "0.25", "--window", "0.1"]
 
@@ -165,3 +175,227 @@ def test_the_empty_matrix_is_refused_before_anything_runs() -> None:
 
     with pytest.raises(ConfigError, match="no controllers"):
         plan(replace(quick_matrix(), controllers=()))
+
+
+# -- the presets and matrices as data (scenarios/bench/*.toml) ---------------------------------
+
+# The arms, conditions and matrices as studies/bench.py built them in code, before they were
+# data: the shipped files must give these values, to the bit.
+CONTROLLERS = (
+    "virtual-link",
+    "jacobian-transpose",
+    "virtual-link-posture",
+    "resolved-rate",
+    "damped-least-squares",
+    "operational-space",
+    "mink",
+)
+ARMS_FROM_CODE = {
+    "3-paper": (
+        (0.044, 0.044, 0.044),
+        (0.01, 0.01, 0.01),
+        "the paper's: 3 links of 44 mm, 10 g (Table III)",
+    ),
+    "5-equal": ((0.0264,) * 5, (0.006,) * 5, "5 equal links of 26.4 mm"),
+    "5-tapered": (
+        (
+            0.039267015706806276,
+            0.031413612565445025,
+            0.025130890052356025,
+            0.02010471204188482,
+            0.016083769633507855,
+        ),
+        (
+            0.008924321751546881,
+            0.007139457401237505,
+            0.005711565920990004,
+            0.004569252736792004,
+            0.0036554021894336032,
+        ),
+        "5 links tapering by 0.8, 39.3 to 16.1 mm",
+    ),
+    "8-equal": ((0.0165,) * 8, (0.00375,) * 8, "8 equal links of 16.5 mm"),
+    "8-tapered": (
+        (
+            0.031722082260550184,
+            0.02537766580844015,
+            0.02030213264675212,
+            0.016241706117401698,
+            0.012993364893921356,
+            0.010394691915137087,
+            0.00831575353210967,
+            0.006652602825687736,
+        ),
+        (
+            0.007209564150125041,
+            0.005767651320100033,
+            0.004614121056080027,
+            0.003691296844864022,
+            0.0029530374758912174,
+            0.0023624299807129736,
+            0.0018899439845703795,
+            0.0015119551876563034,
+        ),
+        "8 links tapering by 0.8, 31.7 to 6.7 mm",
+    ),
+}
+CONDITIONS_FROM_CODE = {
+    "nominal": (Conditions(), "Table III's arm, perfect sensing, no limits"),
+    "payload": (Conditions(payload_kg=0.1), "a 0.1 kg tool at the tip, in the plant only"),
+    "noise": (
+        Conditions(noise_q_rad=1e-4, noise_qd_rad_s=1e-2, seed=0),
+        "encoder noise: 1e-4 rad on the angles, 1e-2 rad/s on the rates seen (seed 0)",
+    ),
+    "torque-limit": (Conditions(torque_limit_nm=(0.05,)), "every motor saturates at 0.05 N m"),
+    "delay": (
+        Conditions(delay_steps=2),
+        "the controller sees the state 2 control steps (0.2 ms) late",
+    ),
+    "friction": (Conditions(friction_nm=0.005), "Coulomb friction of 0.005 N m at every joint"),
+    "push": (
+        Conditions(tip_force_n=(0.5, 0.0), tip_force_window_s=(2.0, 2.5)),
+        "a 0.5 N push along x at the tip from 2.0 to 2.5 s",
+    ),
+}
+AXES = {
+    "trajectories": ("circle", "eight", "knot"),
+    "gain_sets": ("paper", "tuned"),
+    "plane": "horizontal",
+    "window": (1.0, None),
+    "dt": 1e-4,
+    "sweep_arms": ("3-paper",),
+    "sweep_trajectories": ("circle",),
+    "crossed": False,
+    "seed": None,
+}
+QUICK_FROM_CODE = BenchMatrix(
+    controllers=CONTROLLERS,
+    arms=("3-paper", "5-tapered"),
+    duration=2.0,
+    n_link_trajectories=("circle",),
+    n_link_gain_sets=("tuned",),
+    conditions=("nominal", "payload", "noise"),
+    speeds=(10.0,),
+    **AXES,  # type: ignore[arg-type]
+)
+FULL_FROM_CODE = BenchMatrix(
+    controllers=CONTROLLERS,
+    arms=("3-paper", "5-equal", "5-tapered", "8-equal", "8-tapered"),
+    duration=5.0,
+    conditions=("nominal", "payload", "noise", "torque-limit", "delay", "friction", "push"),
+    speeds=(1.0, 2.0, 5.0, 10.0, 20.0, 40.0),
+    **AXES,  # type: ignore[arg-type]
+)
+
+
+def test_the_shipped_presets_are_the_arms_and_conditions_the_code_had() -> None:
+    assert list(ARMS) == list(ARMS_FROM_CODE)  # the tables' order
+    for name, (lengths, masses, description) in ARMS_FROM_CODE.items():
+        arm = ARMS[name]
+        assert (arm.name, arm.lengths, arm.masses, arm.description) == (
+            name,
+            lengths,
+            masses,
+            description,
+        )
+    assert list(CONDITIONS) == list(CONDITIONS_FROM_CODE)
+    for name, (conditions, description) in CONDITIONS_FROM_CODE.items():
+        preset = CONDITIONS[name]
+        assert (preset.name, preset.conditions, preset.description) == (
+            name,
+            conditions,
+            description,
+        )
+
+
+def test_the_shipped_quick_and_full_matrices_are_the_ones_the_code_had() -> None:
+    assert controller_names() == CONTROLLERS
+    assert quick_matrix() == QUICK_FROM_CODE
+    assert full_matrix() == FULL_FROM_CODE
+
+
+ARMS_FILE = """
+[arm.3-paper]
+description = "three"
+lengths = [0.044, 0.044, 0.044]
+masses = [0.01, 0.01, 0.01]
+
+[arm.5-tapered]
+description = "five"
+links = 5
+total_length = 0.132
+total_mass = 0.03
+taper = 0.8
+"""
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "where"),
+    [
+        ("taper = 0.8", "tapper = 0.8", "[arm.5-tapered]: unknown key 'tapper'"),
+        ("taper = 0.8", "taper = -0.8", "[arm.5-tapered] taper must be positive"),
+        ("taper = 0.8", 'taper = "steep"', "[arm.5-tapered] taper must be a number"),
+        ("links = 5", "links = 1", "[arm.5-tapered] links must be at least 2"),
+        ("links = 5", "links = 5.0", "[arm.5-tapered] links must be an integer"),
+        ("total_mass = 0.03", "total_mass = 0", "[arm.5-tapered] total_mass must be positive"),
+        ("total_mass = 0.03", "", "[arm.5-tapered] total_mass is missing"),
+        ('description = "five"', "", "[arm.5-tapered] description must be one line"),
+        ("masses = [0.01, 0.01, 0.01]", "", "[arm.3-paper] masses is missing"),
+        ("masses = [0.01, 0.01, 0.01]", "masses = [0.01, 0.01]", "[arm.3-paper] masses has 2"),
+        ("lengths = [0.044, 0.044, 0.044]", "lengths = [0.044, -1, 0.044]", "lengths[1]"),
+        ("[arm.3-paper]", "[arms.3-paper]", "unknown key 'arms'"),
+    ],
+)
+def test_a_bad_arms_file_is_refused_in_one_line_naming_file_and_key(
+    old: str, new: str, where: str, tmp_path: Path
+) -> None:
+    path = tmp_path / "arms.toml"
+    assert old in ARMS_FILE
+    path.write_text(ARMS_FILE)
+    assert list(load_arms(path)) == ["3-paper", "5-tapered"]  # the file as it is loads
+    path.write_text(ARMS_FILE.replace(old, new))
+    with pytest.raises(ConfigError) as caught:
+        load_arms(path)
+    message = str(caught.value)
+    assert "\n" not in message
+    assert message.startswith(f"bench arms file {path}")
+    assert where in message
+
+
+CONDITIONS_FILE = """
+[condition.nominal]
+description = "as built"
+
+[condition.heavy]
+description = "a heavy tool"
+payload_kg = 0.1
+tip_force_window_s = [2.0, 2.5]
+"""
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "where"),
+    [
+        ("payload_kg = 0.1", "payload = 0.1", "[condition.heavy]: unknown key 'payload'"),
+        ("payload_kg = 0.1", "payload_kg = -0.1", "[condition.heavy] payload_kg must be non-neg"),
+        ("payload_kg = 0.1", "speed_rad_s = 3", "[condition.heavy]: unknown key 'speed_rad_s'"),
+        ("[2.0, 2.5]", "[2.5, 2.0]", "[condition.heavy] tip_force_window_s must be [start, end]"),
+        ('description = "a heavy tool"', "", "[condition.heavy] description must be one line"),
+        ('description = "as built"', 'description = "as built"\ndelay_steps = 1', "nominal"),
+        ("[condition.nominal]", "[condition.plain]", "[condition.nominal] must be there"),
+    ],
+)
+def test_a_bad_conditions_file_is_refused_in_one_line_naming_file_and_key(
+    old: str, new: str, where: str, tmp_path: Path
+) -> None:
+    path = tmp_path / "conditions.toml"
+    assert old in CONDITIONS_FILE
+    path.write_text(CONDITIONS_FILE)
+    assert load_conditions(path)["heavy"].conditions.payload_kg == 0.1
+    path.write_text(CONDITIONS_FILE.replace(old, new))
+    with pytest.raises(ConfigError) as caught:
+        load_conditions(path)
+    message = str(caught.value)
+    assert "\n" not in message
+    assert message.startswith(f"bench conditions file {path}")
+    assert where in message

@@ -19,6 +19,7 @@ from vlctrl.studies.bench import (
     PRODUCTS,
     full_matrix,
     load_matrix,
+    matrix_from_mapping,
     plan,
     quick_matrix,
     run_bench,
@@ -161,8 +162,6 @@ def handle(args: argparse.Namespace) -> int:
     if args.window is not None:
         overrides["window"] = args.window
     if overrides:
-        from vlctrl.studies.bench import matrix_from_mapping
-
         matrix = matrix_from_mapping(overrides, matrix, source="command line")
     conditions = condition_overrides(args)
     if conditions:

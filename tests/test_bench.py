@@ -6,6 +6,7 @@ import itertools
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -20,11 +21,16 @@ from vlctrl.studies.bench import (
     BENCH_TRAJECTORIES,
     CONDITIONS,
     BenchMatrix,
+    BenchRun,
     full_matrix,
+    matrix_from_mapping,
     plan,
     quick_matrix,
+    render_results,
 )
+from vlctrl.studies.bench import report as report_module
 from vlctrl.studies.bench.presets import load_arms, load_conditions
+from vlctrl.studies.coriolis import SpeedPoint
 
 SHORT = ["--duration", "0.25", "--window", "0.1"]
 
@@ -399,3 +405,89 @@ def test_a_bad_conditions_file_is_refused_in_one_line_naming_file_and_key(
     assert "\n" not in message
     assert message.startswith(f"bench conditions file {path}")
     assert where in message
+
+
+# -- results.md through the template ------------------------------------------------------------
+
+# A small synthetic bench (made-up records and Coriolis points, no run), so every branch of the
+# layout is fixed: a completed, a diverged and a failed run, a cell that does not apply, runs the
+# bench did not reach, the summaries under conditions and against speed, the Coriolis table and
+# the sweeps' rows with a push. EXPECTED_REPORT is what studies/bench.py rendered from these
+# records when it built results.md by string concatenation, before the template.
+EXPECTED_REPORT = Path(__file__).with_name("bench_results_expected.md")
+REPORT_VERSIONS = {"vlctrl": "V", "mujoco": "M", "numpy": "N"}
+REPORT_MATRIX: dict[str, Any] = {
+    "controllers": ["virtual-link", "resolved-rate"],
+    "trajectories": ["circle", "knot"],
+    "arms": ["3-paper"],
+    "gain_sets": ["paper", "tuned"],
+    "conditions": ["nominal", "payload", "shove"],
+    "speeds": [5, 10],
+    "sweep_trajectories": ["circle"],
+    "duration": 3.0,
+    "condition": {"shove": {"tip_force_n": [0.5, 0.0], "tip_force_window_s": [1.0, 1.5]}},
+}
+
+
+def _report_record(
+    controller: str, trajectory: str, gain_set: str, condition: str, speed: float, scale: float
+) -> dict[str, Any]:
+    return {
+        "controller": controller,
+        "trajectory": trajectory,
+        "status": "completed",
+        "max_abs_error_mm": {"x": 1.25 * scale, "y": 0.5 * scale},
+        "rms_error_mm": {"x": 0.625 * scale, "y": 0.25 * scale},
+        "peak_torque_nm": [0.01 * scale, 0.02, 0.03],
+        "wall_time_s": 0.5 * scale,
+        "gains": {"kp": 300.0, "ki": 3e5} if gain_set == "tuned" else {"kp": 0.5, "ki": 0.01},
+        "bench": {
+            "arm": "3-paper",
+            "gain_set": gain_set,
+            "condition": condition,
+            "speed_rad_s": speed,
+        },
+    }
+
+
+def report_records() -> list[dict[str, Any]]:
+    """Records for the cells of REPORT_MATRIX, in plan order; the last cells not reached."""
+    out = []
+    scale = 1.0
+    for c in plan(matrix_from_mapping(REPORT_MATRIX, full_matrix())).runs:
+        scale *= 1.7
+        out.append(
+            _report_record(c.controller, c.trajectory, c.gain_set, c.condition, c.speed, scale)
+        )
+    out[1].update(status="diverged", reason="the tip left the reach", diverged=True)
+    out[2] = {**out[2], "status": "error", "error": "ValueError: made up"}
+    out[3]["push"] = {"peak_error_mm": 2.5, "recovery_s": 0.125}
+    out[4]["push"] = {"peak_error_mm": 7.5, "recovery_s": None}
+    out[5]["max_abs_error_mm"] = {"x": float("nan"), "y": 1.0}
+    return out[:-2]
+
+
+def report_coriolis() -> dict[str, list[SpeedPoint]]:
+    """Two speeds of the circle, one of them without its tuned run."""
+    return {
+        "circle": [
+            SpeedPoint(
+                5.0, 0.02, 0.05, 1e-4, 5e-3, 1e-2, 3.25e-15, {"paper": 0.015, "tuned": 0.25}
+            ),
+            SpeedPoint(10.0, 0.125, 0.25, 4e-4, 3.2e-3, 2e-2, 1.5e-14, {"paper": 0.0375}),
+        ]
+    }
+
+
+def render_report(monkeypatch: pytest.MonkeyPatch) -> str:
+    monkeypatch.setattr(report_module, "versions", lambda: REPORT_VERSIONS)
+    bench_plan = plan(matrix_from_mapping(REPORT_MATRIX, full_matrix()))
+    state = BenchRun(bench_plan, report_records(), 12.3, False, "local", 2, report_coriolis())
+    return render_results(state, command="vlctrl bench --config 'my bench.toml'")
+
+
+def test_results_md_is_laid_out_as_before_the_template(monkeypatch: pytest.MonkeyPatch) -> None:
+    expected = EXPECTED_REPORT.read_text(encoding="utf-8")
+    text = render_report(monkeypatch)
+    assert text.splitlines() == expected.splitlines()
+    assert text == expected  # the one newline at the end too

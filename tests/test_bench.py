@@ -341,6 +341,8 @@ taper = 0.8
         ("taper = 0.8", "tapper = 0.8", "[arm.5-tapered]: unknown key 'tapper'"),
         ("taper = 0.8", "taper = -0.8", "[arm.5-tapered] taper must be positive"),
         ("taper = 0.8", 'taper = "steep"', "[arm.5-tapered] taper must be a number"),
+        ("taper = 0.8", "taper = 1e300", "[arm.5-tapered] taper 1e+300 overflows"),
+        ("taper = 0.8", "taper = 1e100", "[arm.5-tapered] taper 1e+100 overflows"),
         ("links = 5", "links = 1", "[arm.5-tapered] links must be at least 2"),
         ("links = 5", "links = 5.0", "[arm.5-tapered] links must be an integer"),
         ("total_mass = 0.03", "total_mass = 0", "[arm.5-tapered] total_mass must be positive"),

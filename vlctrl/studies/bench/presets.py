@@ -140,7 +140,10 @@ def _shares(table: Mapping[str, Any], where: str) -> dict[str, Any]:
         raise ConfigError(f"{where} links must be an integer, got {links!r}")
     check_links(links, f"{where} links")
     taper = positive(table.get("taper", 1.0), f"{where} taper")
-    weights = [taper**i for i in range(links)]
+    try:
+        weights = [taper**i for i in range(links)]
+    except OverflowError:
+        raise ConfigError(f"{where} taper {taper:g} overflows over {links} links") from None
     total = sum(weights)
     out: dict[str, Any] = {}
     for key, total_key in (("lengths", "total_length"), ("masses", "total_mass")):

@@ -53,8 +53,8 @@ import numpy as np
 
 from vlctrl.arm.kinematics import joint_positions, tip_position
 from vlctrl.bondgraph_ref import simulate_reference
+from vlctrl.pipeline.scenarios import scenario_from_mapping
 from vlctrl.results.records import versions
-from vlctrl.scenario.loading import scenario_from_mapping
 from vlctrl.scenario.specs import Scenario
 from vlctrl.studies.validation import Validation, run_mujoco, validate
 

@@ -22,7 +22,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from vlctrl.scenario.loading import scenario_from_mapping
+from vlctrl.pipeline.scenarios import scenario_from_mapping
 from vlctrl.scenario.specs import Scenario, SimParams
 from vlctrl.studies.sweep import run_many
 

@@ -24,10 +24,11 @@ import tempfile
 import time
 from pathlib import Path
 
+from vlctrl.pipeline.scenarios import scenario_from_mapping
 from vlctrl.results.log_reader import read_log
 from vlctrl.results.mcap import DEFAULT_LOG_RATE_HZ, McapRecorder
 from vlctrl.results.metrics import compute_metrics
-from vlctrl.scenario.loading import load_scenario_file, scenario_from_mapping
+from vlctrl.scenario.loading import load_scenario_file
 from vlctrl.scenario.specs import Scenario
 from vlctrl.sim.loop import run_closed_loop
 from vlctrl.sim.runner import Prepared, prepare

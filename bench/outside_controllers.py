@@ -42,7 +42,7 @@ import vlctrl
 from vlctrl.control.base import ControllerContext
 from vlctrl.control.pi import tip_pi_for
 from vlctrl.control.tip_pi import JacobianTransposeMap, TipPIController
-from vlctrl.sim.batch import run_batch
+from vlctrl.pipeline.runs import run_batch
 from vlctrl.sim.runner import prepare
 
 HERE = Path(__file__).resolve().parent

@@ -67,11 +67,12 @@ import numpy as np
 from vlctrl.arm.model import initial_qpos, reset_to_initial
 from vlctrl.control.kernels import tip_pi_law
 from vlctrl.control.tip_pi import TipPIController
+from vlctrl.pipeline.runs import run_batch
+from vlctrl.pipeline.scenarios import scenario_from_mapping
 from vlctrl.results.outputs import atomic_write_json
 from vlctrl.results.records import versions
-from vlctrl.scenario.loading import scenario_from_mapping
 from vlctrl.scenario.specs import Conditions, Scenario
-from vlctrl.sim.batch import combined_model, run_batch
+from vlctrl.sim.batch import combined_model
 from vlctrl.sim.loop import run_closed_loop
 from vlctrl.sim.runner import Prepared, prepare, run_prepared
 from vlctrl.studies.sweep import run_many

@@ -11,7 +11,8 @@ from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any, cast
 
-from vlctrl.scenario.loading import merge_mappings, scenario_from_mapping
+from vlctrl.pipeline.scenarios import scenario_from_mapping
+from vlctrl.scenario.loading import merge_mappings
 from vlctrl.scenario.specs import Scenario
 
 

@@ -22,9 +22,10 @@ from vlctrl.control.registry import controller_names
 from vlctrl.control.tip_pi import TipPIController
 from vlctrl.controller import VirtualLinkMap
 from vlctrl.errors import ConfigError
+from vlctrl.pipeline.runs import run_scenario
 from vlctrl.references.trajectories import CsvTrajectory, make_trajectory
 from vlctrl.scenario.gains import GAIN_SPACES, TUNED_GAINS, named_gains
-from vlctrl.sim.runner import prepare, run_scenario
+from vlctrl.sim.runner import prepare
 
 BASELINES = [
     "jacobian-transpose",

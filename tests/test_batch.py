@@ -14,11 +14,12 @@ from helpers import short_scenario
 from vlctrl.arm.model import reset_to_initial
 from vlctrl.control.base import Controller
 from vlctrl.errors import ConfigError
+from vlctrl.pipeline.runs import run_batch, run_scenario
 from vlctrl.results.metrics import Metrics, compute_metrics
 from vlctrl.scenario.specs import Scenario
-from vlctrl.sim.batch import CHUNK_STEPS, _Shard, batch_key, combined_model, run_batch
+from vlctrl.sim.batch import CHUNK_STEPS, _Shard, batch_key, combined_model
 from vlctrl.sim.loop import run_closed_loop
-from vlctrl.sim.runner import Prepared, prepare, run_scenario
+from vlctrl.sim.runner import Prepared, prepare
 
 SHORT = {"duration": 0.25, "window": [0.05]}  # 2500 steps: two full chunks and a partial one
 STIFF = {"kp": 300.0, "ki": 3e5}  # the virtual-link's tuned gains

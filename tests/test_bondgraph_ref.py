@@ -28,7 +28,7 @@ from vlctrl.bondgraph_ref import (
 )
 from vlctrl.controller import virtual_link_torques
 from vlctrl.errors import BondGraphError, ConfigError
-from vlctrl.scenario.loading import scenario_from_mapping
+from vlctrl.pipeline.scenarios import scenario_from_mapping
 from vlctrl.scenario.specs import ArmParams, SimParams
 
 

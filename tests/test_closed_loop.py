@@ -10,10 +10,10 @@ import pytest
 from helpers import short_scenario
 
 from vlctrl.control.base import Controller, FloatArray
+from vlctrl.pipeline.runs import run_batch, run_scenario
 from vlctrl.results.metrics import compute_metrics, window_mask
-from vlctrl.sim.batch import run_batch
 from vlctrl.sim.loop import ListRecorder, Recording, Sample, run_closed_loop
-from vlctrl.sim.runner import prepare, run_prepared, run_scenario
+from vlctrl.sim.runner import prepare, run_prepared
 
 
 @pytest.mark.parametrize("compiled", [True, False])

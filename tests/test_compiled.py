@@ -23,8 +23,9 @@ from vlctrl.control.null_space import Posture, null_space_posture_torque
 from vlctrl.control.pi import DiscretePI
 from vlctrl.control.tip_pi import JacobianTransposeMap, TipPIController, TorqueMap
 from vlctrl.controller import VirtualLinkMap, virtual_link_torques
+from vlctrl.pipeline.runs import run_batch
 from vlctrl.references.trajectories import make_trajectory
-from vlctrl.sim.batch import _Shard, run_batch
+from vlctrl.sim.batch import _Shard
 from vlctrl.sim.compiled import _cell, _row, _span
 from vlctrl.sim.loop import compiled_loop_enabled, run_closed_loop
 from vlctrl.sim.runner import prepare

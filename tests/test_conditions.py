@@ -21,11 +21,11 @@ from vlctrl.arm.kinematics import tip_jacobian, tip_velocity
 from vlctrl.arm.model import compile_mjcf, render_mjcf
 from vlctrl.control.base import Controller
 from vlctrl.errors import ConfigError
+from vlctrl.pipeline.runs import run_batch, run_scenario
 from vlctrl.results.metrics import Metrics
 from vlctrl.scenario.specs import Scenario
-from vlctrl.sim.batch import run_batch
 from vlctrl.sim.loop import run_closed_loop
-from vlctrl.sim.runner import prepare, run_prepared, run_scenario
+from vlctrl.sim.runner import prepare, run_prepared
 
 TUNED = {"gains": "tuned"}
 SHORT = {"duration": 0.4, "window": [0.1]}

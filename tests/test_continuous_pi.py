@@ -18,10 +18,10 @@ from helpers import short_scenario
 
 from vlctrl.arm.kinematics import tip_position
 from vlctrl.errors import ConfigError
+from vlctrl.pipeline.runs import run_batch, run_scenario
 from vlctrl.results.metrics import tip_error, window_mask
-from vlctrl.sim.batch import run_batch
 from vlctrl.sim.loop import ListRecorder, run_closed_loop
-from vlctrl.sim.runner import prepare, run_scenario
+from vlctrl.sim.runner import prepare
 
 TUNED = {"kp": 300.0, "ki": 3e5}
 

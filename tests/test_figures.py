@@ -12,6 +12,7 @@ from helpers import short_scenario
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from PIL import GifImagePlugin, Image
 
+from vlctrl.pipeline.runs import RunResult
 from vlctrl.results.figures import (
     ANIMATION_FRAMES,
     error_figure,
@@ -25,7 +26,7 @@ from vlctrl.results.log_reader import read_log
 from vlctrl.results.mcap import McapRecorder
 from vlctrl.results.metrics import compute_metrics
 from vlctrl.sim.loop import run_closed_loop
-from vlctrl.sim.runner import RunResult, prepare
+from vlctrl.sim.runner import prepare
 
 PNG = b"\x89PNG\r\n\x1a\n"
 

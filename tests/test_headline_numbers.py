@@ -12,9 +12,10 @@ from typing import Any
 
 import pytest
 
-from vlctrl.scenario.loading import load_scenario_file, merge_mappings, scenario_from_mapping
+from vlctrl.pipeline.runs import run_scenario
+from vlctrl.pipeline.scenarios import scenario_from_mapping
+from vlctrl.scenario.loading import load_scenario_file, merge_mappings
 from vlctrl.scenario.specs import Scenario
-from vlctrl.sim.runner import run_scenario
 from vlctrl.studies.reproduce.analysis import analyse_loop
 from vlctrl.studies.validation import validate
 

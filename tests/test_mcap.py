@@ -20,13 +20,13 @@ from mcap.writer import Writer
 from vlctrl.arm.kinematics import tip_position
 from vlctrl.cli import main
 from vlctrl.errors import ConfigError
+from vlctrl.pipeline.scenarios import scenario_from_mapping
 from vlctrl.results.figures import PRODUCTS as FIGURE_PRODUCTS
 from vlctrl.results.log_reader import JsonDecoderFactory, read_log
 from vlctrl.results.mcap import TOPICS, McapRecorder, frame_names, log_stride
 from vlctrl.results.mcap.schemas import foxglove_schema
 from vlctrl.results.metrics import compute_metrics
 from vlctrl.results.records import versions
-from vlctrl.scenario.loading import scenario_from_mapping
 from vlctrl.scenario.specs import Scenario
 from vlctrl.sim.loop import Recording, Sample, run_closed_loop
 from vlctrl.sim.runner import Prepared, prepare
@@ -341,7 +341,7 @@ def test_vlctrl_run_writes_the_log_and_figures_by_default_and_skips_them_on_requ
 
 
 def test_products_cover_every_file_vlctrl_run_writes() -> None:
-    from vlctrl.cli.run import PRODUCTS
+    from vlctrl.results.run_dir import PRODUCTS
 
     assert {"run.mcap", *FIGURE_PRODUCTS} <= set(PRODUCTS)
 

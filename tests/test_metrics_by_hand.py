@@ -12,8 +12,8 @@ import math
 
 import pytest
 
-from vlctrl.scenario.loading import scenario_from_mapping
-from vlctrl.sim.runner import run_scenario
+from vlctrl.pipeline.runs import run_scenario
+from vlctrl.pipeline.scenarios import scenario_from_mapping
 
 LENGTH = 0.044  # m, Table III
 START_ANGLE = 0.69813  # rad, every joint (Section V)

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from vlctrl.recording import Recording
 from vlctrl.references.trajectories import Trajectory
 from vlctrl.results.metrics import (
     CHUNK_STEPS,
@@ -24,7 +25,6 @@ from vlctrl.results.metrics import (
     tip_error,
     window_mask,
 )
-from vlctrl.sim.recording import Recording
 
 LENGTHS = np.array([1.0, 1.0])  # m: with q = 0 the tip is at (2, 0)
 

@@ -21,8 +21,8 @@ from typing import Any
 import pytest
 
 from vlctrl.cli import main
-from vlctrl.cli.run import PRODUCTS as RUN_PRODUCTS
 from vlctrl.results.log_reader import read_log
+from vlctrl.results.run_dir import PRODUCTS as RUN_PRODUCTS
 
 LOCK_FILE = ".vlctrl.lock"  # vlctrl.results.outputs.LOCK_FILE (imported in the tests that
 # use the new API, so that each test here can be run against the code before issue 11)

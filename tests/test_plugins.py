@@ -16,8 +16,8 @@ from helpers import EXAMPLES, restored_registries, vlctrl_subprocess
 import vlctrl
 from vlctrl.cli import main
 from vlctrl.errors import ConfigError
+from vlctrl.pipeline.runs import run_batch
 from vlctrl.scenario.gains import GAIN_SPACES, GainSpace
-from vlctrl.sim.batch import run_batch
 from vlctrl.sim.runner import prepare
 from vlctrl.studies.tuning import TuningRule, tune
 

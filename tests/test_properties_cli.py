@@ -21,10 +21,12 @@ from hypothesis import strategies as st
 from strategies import FLAG_VALUES, plausible_run_flags, run_flags
 
 from vlctrl.cli import build_parser, main
-from vlctrl.cli.run import default_out_dir, scenario_toml
+from vlctrl.cli.run import default_out_dir
 from vlctrl.cli.scenario_args import scenario_from_args
 from vlctrl.errors import VlctrlError
-from vlctrl.scenario.loading import scenario_from_mapping, scenario_to_mapping
+from vlctrl.pipeline.scenarios import scenario_from_mapping
+from vlctrl.results.run_dir import scenario_toml
+from vlctrl.scenario.loading import scenario_to_mapping
 
 FOLDER = Path(tempfile.mkdtemp(prefix="vlctrl-cli-properties-"))
 atexit.register(shutil.rmtree, FOLDER, True)

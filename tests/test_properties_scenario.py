@@ -21,9 +21,10 @@ from hypothesis import given
 from hypothesis import strategies as st
 from strategies import any_float, hostile_text, scenario_mappings, weird
 
-from vlctrl.cli.run import scenario_toml
 from vlctrl.errors import VlctrlError
-from vlctrl.scenario.loading import load_scenario_file, scenario_from_mapping, scenario_to_mapping
+from vlctrl.pipeline.scenarios import scenario_from_mapping
+from vlctrl.results.run_dir import scenario_toml
+from vlctrl.scenario.loading import load_scenario_file, scenario_to_mapping
 from vlctrl.scenario.specs import (
     ArmParams,
     ControllerSpec,

@@ -17,8 +17,9 @@ import pytest
 from vlctrl.cli import build_parser, main
 from vlctrl.cli.scenario_args import scenario_from_args
 from vlctrl.errors import ConfigError
+from vlctrl.pipeline.scenarios import scenario_from_mapping
 from vlctrl.references.trajectories import Sinusoid, SinusoidTrajectory, check_reachable
-from vlctrl.scenario.loading import load_scenario_file, scenario_from_mapping
+from vlctrl.scenario.loading import load_scenario_file
 from vlctrl.scenario.specs import Scenario
 from vlctrl.sim.runner import prepare
 

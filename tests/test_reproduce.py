@@ -13,8 +13,8 @@ import pytest
 
 from vlctrl.arm.model import build_model, reset_to_initial
 from vlctrl.cli import main
+from vlctrl.pipeline.scenarios import scenario_from_mapping
 from vlctrl.scenario import paper
-from vlctrl.scenario.loading import scenario_from_mapping
 from vlctrl.studies.reproduce import CASES, GAIN_SETS, PLANES
 from vlctrl.studies.reproduce.analysis import (
     analyse_loop,
@@ -209,7 +209,7 @@ def test_table_iii_crossover_is_kp_times_the_mobility() -> None:
 
 
 def test_linear_prediction_matches_the_simulated_tuned_circle() -> None:
-    from vlctrl.sim.runner import run_scenario
+    from vlctrl.pipeline.runs import run_scenario
 
     scenario = scenario_from_mapping(
         {"controller": {"gains": "tuned"}, "sim": {"duration": 1.0, "window": [0.5]}}

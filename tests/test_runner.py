@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from helpers import short_scenario
 
-from vlctrl.scenario.loading import scenario_from_mapping
-from vlctrl.sim.runner import RunResult, run_scenario
+from vlctrl.pipeline.runs import RunResult, run_scenario
+from vlctrl.pipeline.scenarios import scenario_from_mapping
 
 
 @pytest.fixture(scope="module")

@@ -23,8 +23,8 @@ from typing import Any
 import pytest
 
 from vlctrl.cli import main
+from vlctrl.pipeline.scenarios import scenario_from_mapping
 from vlctrl.results.log_reader import read_log
-from vlctrl.scenario.loading import scenario_from_mapping
 
 LONG = ["--duration", "300", "--window", "0.5", "--no-figures"]  # stopped long before its end
 TIMEOUT = 300  # s; generous, the machine is shared
@@ -234,7 +234,7 @@ def test_signals_while_the_products_are_written_are_held_until_they_are(
     capsys: pytest.CaptureFixture[str],
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    import vlctrl.cli.run as run
+    import vlctrl.results.run_dir as run
 
     original = run.write_metrics
 

@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 from vlctrl.cli import main
-from vlctrl.scenario.loading import scenario_from_mapping
+from vlctrl.pipeline.scenarios import scenario_from_mapping
 from vlctrl.scenario.specs import Scenario
 from vlctrl.studies.validation import validate, validation_record
 

@@ -36,7 +36,7 @@ from vlctrl.bondgraph_ref import (
 )
 from vlctrl.cli import main
 from vlctrl.errors import ConfigError
-from vlctrl.scenario.loading import scenario_from_mapping
+from vlctrl.pipeline.scenarios import scenario_from_mapping
 from vlctrl.scenario.specs import ArmParams, Conditions, Scenario
 from vlctrl.studies.validation import run_mujoco, validate
 

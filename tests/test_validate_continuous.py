@@ -22,7 +22,7 @@ from vlctrl.arm.kinematics import tip_position
 from vlctrl.bondgraph import assign_causality
 from vlctrl.bondgraph_ref import PIReader, pi_graph, pi_system, simulate_reference
 from vlctrl.cli import main
-from vlctrl.scenario.loading import scenario_from_mapping
+from vlctrl.pipeline.scenarios import scenario_from_mapping
 from vlctrl.scenario.specs import Scenario
 from vlctrl.sim.runner import prepare
 from vlctrl.studies.validation import run_mujoco, validate, validation_record

@@ -3,8 +3,9 @@
 The Python API (docs/api.md): `load_scenario`, `run` (a `RunResult` with the
 metrics.json record and the run's arrays), `make_controller`, the `Controller`
 base class and `register_controller`. ``vlctrl.RunResult`` is the API's
-result (`vlctrl.api.RunResult`); the closed loop's own is
-`vlctrl.sim.runner.RunResult`, the ``run`` of the API's.
+result (`vlctrl.api.RunResult`); the run pipeline's own is
+`vlctrl.results.run_dir.RunResult` (also `vlctrl.pipeline.runs.RunResult`),
+the ``run`` of the API's.
 
 The public names below are imported on first use, so ``import vlctrl`` loads
 neither MuJoCo nor numba (nor scipy, python-control or matplotlib).
@@ -37,7 +38,7 @@ _EXPORTS = {
     "reduce_chain": "vlctrl.controller",
     "register_controller": "vlctrl.control.registry",
     "run": "vlctrl.api",
-    "run_scenario": "vlctrl.sim.runner",
+    "run_scenario": "vlctrl.pipeline.runs",
 }
 
 __all__ = [
@@ -75,6 +76,7 @@ if TYPE_CHECKING:
     from vlctrl.control.registry import register_controller
     from vlctrl.controller import VirtualArm, reduce_chain
     from vlctrl.errors import VlctrlError
+    from vlctrl.pipeline.runs import run_scenario
     from vlctrl.scenario.gains import GainSpace
     from vlctrl.scenario.specs import (
         ArmParams,
@@ -84,7 +86,6 @@ if TYPE_CHECKING:
         SimParams,
         TrajectorySpec,
     )
-    from vlctrl.sim.runner import run_scenario
 
 
 def __getattr__(name: str) -> Any:

@@ -4,42 +4,41 @@ The four calls a notebook or a script needs, each the same path as a command:
 
 - `load_scenario`: a scenario from a TOML file, a mapping or a `Scenario`,
   with overrides by the flags' names (``duration=0.5``, ``gains="tuned"``),
-  through the very code that reads ``vlctrl run``'s flags;
+  the settings ``vlctrl run``'s flags give, merged by the same function;
 - `run`: one run, as ``vlctrl run`` does it: a `RunResult` whose ``metrics``
   are what metrics.json holds and whose ``recording`` holds the arrays; a run
   directory only when ``out`` is given, written by the code ``vlctrl run`` uses;
 - `make_controller`: the scenario's controller, ready for ``reset`` and ``torques``;
 - `register_controller`: a controller of one's own, by name.
 
-``vlctrl.RunResult`` is this module's result. The closed loop's own result,
-which the figures and the batch use, is `vlctrl.sim.runner.RunResult`; it is
-this one's ``run``.
+``vlctrl.RunResult`` is this module's result. The run pipeline's own result,
+which the figures use, is `vlctrl.pipeline.runs.RunResult`; it is this one's
+``run``. The API and the CLI are peers over the pipeline (`vlctrl.pipeline`):
+this module imports nothing from `vlctrl.cli`.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
-from numbers import Integral, Real
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from vlctrl.arm.kinematics import tip_position
-from vlctrl.cli.run import write_run_dir
-from vlctrl.cli.scenario_args import add_scenario_arguments, scenario_from_args
 from vlctrl.control.base import Controller, ControllerContext
 from vlctrl.control.plugins import ControllerFactory, as_factory, declare_gains, object_path
 from vlctrl.control.registry import check_controller, register_controller
 from vlctrl.errors import ConfigError
+from vlctrl.pipeline import runs as pipeline
+from vlctrl.pipeline.scenarios import scenario_from_settings
 from vlctrl.results.mcap import DEFAULT_LOG_RATE_HZ, log_stride
 from vlctrl.results.records import run_record
 from vlctrl.scenario.gains import GAIN_SET_NAMES, GAIN_SPACES, named_gains, paper_gains_apply
-from vlctrl.scenario.loading import default_gain_set, scenario_to_mapping
+from vlctrl.scenario.loading import check_settings, default_gain_set, scenario_to_mapping
 from vlctrl.scenario.specs import Scenario
 from vlctrl.sim import runner
 
@@ -61,81 +60,12 @@ ScenarioSource = Scenario | str | Path | Mapping[str, Any]
 # Scenarios
 
 
-class _Parser(argparse.ArgumentParser):
-    """The scenario flags' parser, its errors raised as one-line `ConfigError` s."""
-
-    def error(self, message: str) -> NoReturn:
-        raise ConfigError(message.replace("argument --", "").replace("--", ""))
-
-
-def _parser() -> _Parser:
-    parser = _Parser(prog="vlctrl.load_scenario", add_help=False)
-    add_scenario_arguments(parser)
-    return parser
-
-
-def _flags() -> dict[str, argparse.Action]:
-    """Each scenario flag's action, by the keyword `load_scenario` takes for it (its dest)."""
-    return {a.dest: a for a in _parser()._actions if a.option_strings}
-
-
-def _text(value: Any, key: str) -> str:
-    if isinstance(value, bool):
-        raise ConfigError(f"{key} must be a number or a name, got {value!r}")
-    if isinstance(value, Integral):
-        return str(int(value))
-    if isinstance(value, Real):
-        return repr(float(value))  # repr round-trips a float exactly
-    if isinstance(value, str | Path):
-        return str(value)
-    raise ConfigError(f"{key} must be a number or a name, got {value!r}")
-
-
-def _is_sequence(value: Any) -> bool:
-    return isinstance(value, Sequence | np.ndarray) and not isinstance(value, str | bytes)
-
-
-def overrides_to_argv(overrides: Mapping[str, Any]) -> list[str]:
-    """The command-line flags that say what ``overrides`` says, for the flags' own parser.
-
-    Keys are the flags' names with ``_`` for ``-`` (``noise_q`` is ``--noise-q``);
-    ``params`` (or ``param``) is a mapping of trajectory parameters. A list
-    goes where a flag takes several values (``window=(0, 0.5)``,
-    ``lengths=[0.05, 0.04]``); None leaves a key unset.
-    """
-    flags = _flags()
-    argv: list[str] = []
-    for key, value in overrides.items():
-        dest = "param" if key == "params" else key
-        action = flags.get(dest)
-        if action is None:
-            valid = ", ".join(sorted({*flags, "params"} - {"param"}))
-            raise ConfigError(f"unknown scenario override {key!r} (valid: {valid})")
-        if value is None:
-            continue
-        flag = action.option_strings[-1]
-        if dest == "param":
-            items = value.items() if isinstance(value, Mapping) else None
-            if items is None:
-                raise ConfigError(
-                    f"{key} must be a mapping of trajectory parameters, got {value!r}"
-                )
-            argv += [f"{flag}={name}={_text(v, f'{key}.{name}')}" for name, v in items]
-        elif action.nargs in ("+", 2) or isinstance(action.nargs, int):
-            values = list(value) if _is_sequence(value) else [value]
-            argv += [flag, *(_text(v, key) for v in values)]
-        elif _is_sequence(value):  # --lengths 0.05,0.04 and the like
-            argv.append(f"{flag}={','.join(_text(v, key) for v in value)}")
-        else:
-            argv.append(f"{flag}={_text(value, key)}")
-    return argv
-
-
 def load_scenario(source: ScenarioSource | None = None, **overrides: Any) -> Scenario:
     """A validated scenario from a TOML file, a mapping or a `Scenario`, with overrides.
 
-    Overrides are ``vlctrl run``'s scenario flags by name and go through the
-    same code, so they are checked, and fail, exactly as the flags do::
+    Overrides are ``vlctrl run``'s scenario flags by name: the same settings
+    (`vlctrl.scenario.loading.SETTINGS`), checked as the flags are and merged
+    by the same function (`vlctrl.scenario.loading.scenario_from_settings`)::
 
         vlctrl.load_scenario("scenarios/case1_circle.toml", duration=0.5,
                              window=(0, 0.5), gains="tuned")
@@ -155,22 +85,21 @@ def load_scenario(source: ScenarioSource | None = None, **overrides: Any) -> Sce
     Raises:
         ConfigError: one line naming the bad key or value, as the CLI says it.
     """
-    argv = overrides_to_argv(overrides)
+    settings = check_settings(overrides)
     base: Mapping[str, Any] | None = None
-    where = "scenario"
+    file: str | None = None
+    where: str | None = "scenario"
     if isinstance(source, Scenario):
         base, where = _as_mapping(source), f"scenario {source.name}"
     elif isinstance(source, Mapping):
         base = source
     elif isinstance(source, str | Path):
-        argv.insert(0, str(source))
-        where = str(source)
+        file = where = str(source)
     elif source is not None:
         raise ConfigError(
             f"a scenario source is a TOML path, a mapping or a Scenario, got {source!r}"
         )
-    args = _parser().parse_args(argv)
-    return scenario_from_args(args, base=base, source=where)
+    return scenario_from_settings(settings, file=file, base=base, source=where)
 
 
 def _as_mapping(scenario: Scenario) -> dict[str, Any]:
@@ -297,8 +226,8 @@ class RunResult:
         recording: The run's arrays.
         out: The run directory, or None if none was written.
         files: The files written into ``out`` (empty without one).
-        run: The closed loop's own result (`vlctrl.sim.runner.RunResult`:
-            the prepared scenario, the `vlctrl.sim.recording.Recording`, the
+        run: The run pipeline's own result (`vlctrl.pipeline.runs.RunResult`:
+            the prepared scenario, the `vlctrl.recording.Recording`, the
             `vlctrl.results.metrics.Metrics`), for the figures and the like.
     """
 
@@ -307,7 +236,7 @@ class RunResult:
     recording: RunRecording
     out: Path | None
     files: tuple[str, ...]
-    run: runner.RunResult
+    run: pipeline.RunResult
 
     @property
     def diverged(self) -> bool:
@@ -315,7 +244,7 @@ class RunResult:
         return bool(self.metrics["diverged"])
 
 
-def _arrays(result: runner.RunResult) -> RunRecording:
+def _arrays(result: pipeline.RunResult) -> RunRecording:
     recording = result.recording
     tip = np.asarray(
         tip_position(result.prepared.scenario.arm.lengths, recording.q), dtype=float
@@ -387,7 +316,7 @@ def run(
     prepared = runner.prepare(scenario, controller=choice)
     if out is None:
         recording = runner.run_prepared(prepared, compiled=compiled)
-        result = runner.RunResult(prepared, recording, runner.score(prepared, recording))
+        result = pipeline.RunResult(prepared, recording, pipeline.score(prepared, recording))
         record = run_record(
             prepared.scenario,
             result.metrics,
@@ -397,7 +326,7 @@ def run(
         directory: Path | None = None
         files: tuple[str, ...] = ()
     else:
-        written = write_run_dir(
+        written = pipeline.write_run_dir(
             prepared,
             Path(out),
             force=force,

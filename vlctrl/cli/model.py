@@ -8,7 +8,7 @@ from typing import Any
 from vlctrl.arm.model import compile_mjcf, render_mjcf
 from vlctrl.cli import COMMANDS
 from vlctrl.cli.scenario_args import add_arm_arguments
-from vlctrl.scenario.loading import scenario_from_mapping
+from vlctrl.pipeline.scenarios import scenario_from_mapping
 from vlctrl.scenario.specs import positive
 
 __all__ = ["register"]

@@ -58,9 +58,10 @@ from numpy.typing import NDArray
 from vlctrl.api import ScenarioSource, load_scenario
 from vlctrl.arm.kinematics import joint_positions, tip_position
 from vlctrl.errors import ConfigError
+from vlctrl.pipeline.runs import score_recording
+from vlctrl.recording import Recording
 from vlctrl.results.metrics import Metrics
 from vlctrl.scenario.specs import Scenario
-from vlctrl.sim.recording import Recording
 from vlctrl.sim.stepper import ArmStepper
 
 __all__ = ["DEFAULT_SCENARIO", "OBSERVATION_FIELDS", "ArmTrackingEnv"]
@@ -220,7 +221,8 @@ class ArmTrackingEnv(gym.Env[FloatArray, FloatArray]):
 
     def episode_metrics(self) -> Metrics:
         """The episode's `Metrics`, scored as a run's over the scenario's window."""
-        return self.stepper.metrics()
+        stepper = self.stepper
+        return score_recording(stepper.scenario, stepper.reference, stepper.recording())
 
     # --- rendering
 

@@ -30,7 +30,7 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-    from vlctrl.sim.runner import RunResult
+    from vlctrl.results.run_dir import RunResult
 
 __all__ = [
     "ANIMATION_FRAMES",

@@ -23,9 +23,11 @@ from mcap.records import Attachment, Channel, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from numpy.typing import NDArray
 
+from vlctrl.control.registry import check_controller, controller_names
 from vlctrl.errors import ConfigError, LogReadError
+from vlctrl.references.trajectories import SPEED_PARAMETERS, trajectory_names
 from vlctrl.results.metrics import CHUNK_STEPS, MetricsAccumulator
-from vlctrl.scenario.loading import scenario_from_mapping
+from vlctrl.scenario.loading import Registries, build_scenario
 from vlctrl.scenario.specs import Scenario
 
 __all__ = [
@@ -42,6 +44,15 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+# A log's scenario reads back checked against vlctrl's registries, as a run's
+# (`vlctrl.pipeline.scenarios.REGISTRIES`, which this stage does not import).
+_REGISTRIES = Registries(
+    check_controller=check_controller,
+    controller_names=controller_names,
+    trajectory_names=trajectory_names,
+    speed_parameters=SPEED_PARAMETERS,
+)
 
 
 class JsonDecoderFactory(DecoderFactory):
@@ -373,7 +384,7 @@ def _scenario(metadata: dict[str, dict[str, str]]) -> tuple[Scenario | None, str
     except (ValueError, RecursionError) as exc:
         return None, f"the scenario record is not JSON: {str(exc).splitlines()[0][:200]}"
     try:
-        return scenario_from_mapping(data, source="log scenario"), ""
+        return build_scenario(data, _REGISTRIES, source="log scenario"), ""
     except ConfigError as exc:
         return None, f"the scenario record does not read back: {str(exc)[:500]}"
     except RecursionError:

@@ -7,7 +7,8 @@ transient included, because an actuator has to deliver those too.
 
 Every metric in vlctrl comes from `MetricsAccumulator`, fed a chunk of steps
 at a time for one arm or a batch of arms: a single run's recording
-(`compute_metrics`), a batch as it steps (`vlctrl.sim.batch`) and a run log
+(`compute_metrics`), a batch as it steps (`vlctrl.pipeline` hands it the
+chunks `vlctrl.sim.batch` records) and a run log
 read back (`vlctrl.results.log_reader`). It keeps per arm a running max |x|
 and sum of x^2, so memory does not grow with the run. Fed the same chunks, it
 gives the same numbers bit for bit, whichever caller and however many arms.
@@ -24,11 +25,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from vlctrl.arm.kinematics import tip_position
+from vlctrl.recording import CHUNK_STEPS
 from vlctrl.results.outputs import json_safe
 
 if TYPE_CHECKING:
+    from vlctrl.recording import Recording
     from vlctrl.references.trajectories import Trajectory
-    from vlctrl.sim.recording import Recording
 
 __all__ = [
     "CHUNK_STEPS",
@@ -43,7 +45,6 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 
-CHUNK_STEPS = 1000  # steps per chunk fed to the accumulator, by every caller alike
 PRE_PUSH_S = 0.5  # the error before a push is scored over this long before it [s]
 RECOVERY_FACTOR = 2.0  # recovered: back within this many times the error before the push
 

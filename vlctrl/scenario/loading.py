@@ -1,31 +1,38 @@
-"""Scenarios from TOML files and mappings, and back: the one path every front end takes.
+"""Scenarios from TOML files, mappings and settings, and back: the one path every front end takes.
 
 A scenario file, command-line flags (`vlctrl.cli.scenario_args`) and the
-Python API all become one nested mapping, which `scenario_from_mapping` turns
-into a `Scenario`. The specs check their own values (`vlctrl.scenario.specs`);
+Python API's keywords all become one nested mapping, which `build_scenario`
+turns into a `Scenario`. The flags and the keywords are the same settings
+(`SETTINGS`, by the flags' names), which `scenario_from_settings` merges over a
+file's mapping. The specs check their own values (`vlctrl.scenario.specs`);
 this module adds what needs the registries (is the controller or trajectory
 known, which gain set is a controller's default) and says where a bad value
 came from. `scenario_to_mapping` is its inverse, so a run's resolved scenario,
 written next to its results, reruns the same run.
 
-This module sits above the registries: it imports them, never the reverse.
+The registries are given (`Registries`), not imported: the controllers and
+trajectories import the specs of this package, so this package imports
+neither; `vlctrl.pipeline.scenarios` binds these functions to vlctrl's own.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import tomllib
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import asdict, fields
+from dataclasses import asdict, dataclass, fields
+from numbers import Integral, Real
 from pathlib import Path
 from typing import Any, TypeVar
 
-from vlctrl.control.registry import check_controller
+import numpy as np
+
 from vlctrl.errors import ConfigError
-from vlctrl.references.trajectories import SPEED_PARAMETERS, trajectory_names
 from vlctrl.scenario import paper
 from vlctrl.scenario.gains import GAIN_SET_NAMES, named_gains, paper_gains_apply
 from vlctrl.scenario.specs import (
+    PLANES,
     ArmParams,
     Conditions,
     ControllerSpec,
@@ -42,16 +49,42 @@ from vlctrl.scenario.specs import (
 
 __all__ = [
     "MAX_TOML_BYTES",
+    "SETTINGS",
+    "Registries",
+    "Setting",
     "absolute_path",
+    "build_scenario",
+    "check_settings",
+    "condition_overrides",
     "default_gain_set",
     "load_scenario_file",
     "load_toml_file",
     "merge_mappings",
-    "scenario_from_mapping",
+    "number_list",
+    "scenario_from_settings",
     "scenario_to_mapping",
 ]
 
 T = TypeVar("T")
+
+
+@dataclass(frozen=True)
+class Registries:
+    """What a scenario's names are checked against, given by a caller above the registries.
+
+    Attributes:
+        check_controller: ``(name, where) -> name``: the name if it names a
+            controller (a ``MODULE:NAME`` path imported, so that what it declares
+            of its gains is known), else a ConfigError prefixed by ``where``.
+        controller_names: Every registered controller name.
+        trajectory_names: Every registered trajectory name.
+        speed_parameters: The parameters a base angular rate sets, per trajectory.
+    """
+
+    check_controller: Callable[[object, str], str]
+    controller_names: Callable[[], tuple[str, ...]]
+    trajectory_names: Callable[[], tuple[str, ...]]
+    speed_parameters: Mapping[str, tuple[str, ...]]
 
 
 def merge_mappings(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, Any]:
@@ -105,7 +138,7 @@ def load_toml_file(path: str | Path, *, what: str = "scenario file") -> dict[str
 
 
 def load_scenario_file(path: str | Path) -> dict[str, Any]:
-    """Read a TOML scenario file into a mapping (validated later by `scenario_from_mapping`).
+    """Read a TOML scenario file into a mapping (validated later by `build_scenario`).
 
     The name defaults to the file's stem, and a relative CSV ``path`` in
     ``[trajectory.params]`` is taken relative to the file's folder (and stored
@@ -137,13 +170,16 @@ def absolute_path(value: str, *, base: str | Path | None = None) -> str:
 _SECTIONS = {"arm", "trajectory", "controller", "sim", "name", "conditions"}
 
 
-def scenario_from_mapping(data: Mapping[str, Any], *, source: str = "scenario") -> Scenario:
+def build_scenario(
+    data: Mapping[str, Any], registries: Registries, *, source: str = "scenario"
+) -> Scenario:
     """Build and validate a `Scenario` from a nested mapping.
 
     Args:
         data: Sections ``arm``, ``trajectory``, ``controller``, ``sim`` (each
             optional) and ``name``. In ``arm``, ``links`` with a single
             ``lengths``/``masses`` value repeats it for every link.
+        registries: The controllers and trajectories the names are checked against.
         source: Where the mapping came from, used in error messages.
 
     Raises:
@@ -153,11 +189,15 @@ def scenario_from_mapping(data: Mapping[str, Any], *, source: str = "scenario") 
         raise ConfigError(f"{source}: a scenario must be a table, got {data!r}")
     _check_keys(data, _SECTIONS, source)
     arm = _arm_from(_section(data, "arm", source), f"{source}: [arm]")
-    trajectory = _trajectory_from(_section(data, "trajectory", source), f"{source}: [trajectory]")
-    controller = _controller_from(_section(data, "controller", source), f"{source}: [controller]")
+    trajectory = _trajectory_from(
+        _section(data, "trajectory", source), f"{source}: [trajectory]", registries
+    )
+    controller = _controller_from(
+        _section(data, "controller", source), f"{source}: [controller]", registries
+    )
     sim = _sim_from(_section(data, "sim", source), f"{source}: [sim]")
     conditions = _conditions_from(_section(data, "conditions", source), f"{source}: [conditions]")
-    _check_speed(trajectory, conditions, f"{source}: [conditions]")
+    _check_speed(trajectory, conditions, f"{source}: [conditions]", registries)
     return _built(
         lambda: Scenario(
             arm=arm,
@@ -172,7 +212,7 @@ def scenario_from_mapping(data: Mapping[str, Any], *, source: str = "scenario") 
 
 
 def scenario_to_mapping(scenario: Scenario) -> dict[str, Any]:
-    """The inverse of `scenario_from_mapping`: plain values only, TOML-writable."""
+    """The inverse of `build_scenario`: plain values only, TOML-writable."""
     out = asdict(scenario)
     out["controller"]["options"] = dict(scenario.controller.options)
     out["trajectory"]["params"] = dict(scenario.trajectory.params)
@@ -282,9 +322,9 @@ def _set_name(kp: float, ki: float, controller: str) -> str:
     return "custom"
 
 
-def _controller_from(data: Mapping[str, Any], where: str) -> ControllerSpec:
+def _controller_from(data: Mapping[str, Any], where: str, registries: Registries) -> ControllerSpec:
     _check_keys(data, {"name", "gains", "reduction", "split", "options", "pi"}, where)
-    name = check_controller(data.get("name", "virtual-link"), where)  # or MODULE:NAME
+    name = registries.check_controller(data.get("name", "virtual-link"), where)  # or MODULE:NAME
     gains = _gains_from(data.get("gains", default_gain_set(name)), name, where)
     return _built(
         lambda: ControllerSpec(
@@ -299,13 +339,12 @@ def _controller_from(data: Mapping[str, Any], where: str) -> ControllerSpec:
     )
 
 
-def _trajectory_from(data: Mapping[str, Any], where: str) -> TrajectorySpec:
+def _trajectory_from(data: Mapping[str, Any], where: str, registries: Registries) -> TrajectorySpec:
     _check_keys(data, {"name", "params"}, where)
     name = data.get("name", "circle")
-    if name not in trajectory_names():
-        raise ConfigError(
-            f"{where} unknown trajectory {name!r} (valid: {', '.join(trajectory_names())})"
-        )
+    names = registries.trajectory_names()
+    if name not in names:
+        raise ConfigError(f"{where} unknown trajectory {name!r} (valid: {', '.join(names)})")
     return _built(lambda: TrajectorySpec(name=name, params=data.get("params", {})), where)
 
 
@@ -333,14 +372,17 @@ def _conditions_from(data: Mapping[str, Any], where: str) -> Conditions:
     return _built(lambda: Conditions(**values), where)
 
 
-def _check_speed(trajectory: TrajectorySpec, conditions: Conditions, where: str) -> None:
+def _check_speed(
+    trajectory: TrajectorySpec, conditions: Conditions, where: str, registries: Registries
+) -> None:
     """A speed sets some trajectory parameters: refuse one that is also set by hand."""
     if conditions.speed_rad_s is None:
         return
-    keys = SPEED_PARAMETERS.get(trajectory.name)
+    speed_parameters = registries.speed_parameters
+    keys = speed_parameters.get(trajectory.name)
     if keys is None:
         raise ConfigError(
-            f"{where} speed_rad_s applies to {', '.join(SPEED_PARAMETERS)}, "
+            f"{where} speed_rad_s applies to {', '.join(speed_parameters)}, "
             f"not to the {trajectory.name} trajectory"
         )
     both = sorted(set(keys) & set(trajectory.params))
@@ -349,3 +391,343 @@ def _check_speed(trajectory: TrajectorySpec, conditions: Conditions, where: str)
             f"{where} speed_rad_s sets the {trajectory.name}'s {', '.join(keys)}, which "
             f"[trajectory.params] also sets ({both[0]}): give one or the other"
         )
+
+
+# ---------------------------------------------------------------------------
+# Settings: the flags of `vlctrl run` and the keywords of `vlctrl.load_scenario`
+
+
+@dataclass(frozen=True)
+class Setting:
+    """One setting a scenario takes by name, as a flag and as a keyword.
+
+    Attributes:
+        flag: The flag's name without ``--`` (``noise-q``), as messages say it.
+        kind: ``int``, ``float``, ``text``, ``choice``, ``numbers`` (one value
+            or several: ``0.05`` or ``[0.05, 0.04]``, on the command line
+            ``0.05,0.04``), ``floats`` (one or more), ``pair`` (two numbers) or
+            ``params`` (a mapping of trajectory parameters).
+        choices: The values a ``choice`` takes, in the order messages list them.
+    """
+
+    flag: str
+    kind: str
+    choices: tuple[str, ...] = ()
+
+
+SETTINGS: dict[str, Setting] = {
+    "links": Setting("links", "int"),
+    "lengths": Setting("lengths", "numbers"),
+    "masses": Setting("masses", "numbers"),
+    "plane": Setting("plane", "choice", PLANES),
+    "trajectory": Setting("trajectory", "text"),
+    "params": Setting("param", "params"),
+    "controller": Setting("controller", "text"),
+    "reduction": Setting("reduction", "choice", ("real-virtual", "virtual-virtual")),
+    "split": Setting("split", "int"),
+    "pi": Setting("pi", "choice", ("tustin", "continuous")),
+    "gains": Setting("gains", "text"),
+    "kp": Setting("kp", "float"),
+    "ki": Setting("ki", "float"),
+    "payload": Setting("payload", "float"),
+    "noise_q": Setting("noise-q", "float"),
+    "noise_qd": Setting("noise-qd", "float"),
+    "seed": Setting("seed", "int"),
+    "torque_limit": Setting("torque-limit", "numbers"),
+    "delay": Setting("delay", "int"),
+    "friction": Setting("friction", "float"),
+    "push": Setting("push", "numbers"),
+    "push_window": Setting("push-window", "pair"),
+    "speed": Setting("speed", "float"),
+    "duration": Setting("duration", "float"),
+    "dt": Setting("dt", "float"),
+    "substeps": Setting("substeps", "int"),
+    "integrator": Setting("integrator", "choice", ("rk4", "euler", "implicitfast", "implicit")),
+    "window": Setting("window", "floats"),
+    "name": Setting("name", "text"),
+}
+
+
+def _text(value: Any, key: str) -> str:
+    """A number or a name as the command line would give it (a float by its exact repr)."""
+    if isinstance(value, bool):
+        raise ConfigError(f"{key} must be a number or a name, got {value!r}")
+    if isinstance(value, Integral):
+        return str(int(value))
+    if isinstance(value, Real):
+        return repr(float(value))  # repr round-trips a float exactly
+    if isinstance(value, str | Path):
+        return str(value)
+    raise ConfigError(f"{key} must be a number or a name, got {value!r}")
+
+
+def _is_sequence(value: Any) -> bool:
+    return isinstance(value, Sequence | np.ndarray) and not isinstance(value, str | bytes)
+
+
+def _converted(text: str, kind: type, setting: Setting) -> Any:
+    try:
+        return kind(text)
+    except ValueError:
+        raise ConfigError(f"{setting.flag}: invalid {kind.__name__} value: {text!r}") from None
+
+
+def _setting_value(key: str, setting: Setting, value: Any) -> Any:
+    """``value`` as the flag's parser gives it, refused as it refuses a bad one."""
+    kind = setting.kind
+    if kind == "params":
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"{key} must be a mapping of trajectory parameters, got {value!r}")
+        return {str(name): _text(v, f"{key}.{name}") for name, v in value.items()}
+    if kind in ("floats", "pair"):
+        values = [_converted(_text(v, key), float, setting) for v in _as_list(value)]
+        if kind == "floats" and not values:
+            raise ConfigError(f"{setting.flag}: expected at least one argument")
+        if kind == "pair" and len(values) != 2:
+            raise ConfigError(f"{setting.flag}: expected 2 arguments")
+        return values
+    if kind == "numbers" and _is_sequence(value):  # what the command line writes 0.05,0.04
+        return ",".join(_text(v, key) for v in value)
+    if _is_sequence(value):
+        value = ",".join(_text(v, key) for v in value)
+    text = _text(value, key)
+    if kind == "int":
+        return _converted(text, int, setting)
+    if kind == "float":
+        return _converted(text, float, setting)
+    if kind == "choice" and text not in setting.choices:
+        choices = ", ".join(repr(choice) for choice in setting.choices)
+        raise ConfigError(f"{setting.flag}: invalid choice: {text!r} (choose from {choices})")
+    return text
+
+
+def _as_list(value: Any) -> list[Any]:
+    return list(value) if _is_sequence(value) else [value]
+
+
+def check_settings(keywords: Mapping[str, Any]) -> dict[str, Any]:
+    """Keywords by the settings' names as the flags' parser gives them, checked as it checks them.
+
+    Keys are the flags' names with ``_`` for ``-`` (``noise_q`` is ``--noise-q``);
+    ``params`` is a mapping of trajectory parameters. A list goes where a flag
+    takes several values (``window=(0, 0.5)``, ``lengths=[0.05, 0.04]``); None
+    leaves a key unset. Numbers are taken exactly (a float by its repr).
+
+    Raises:
+        ConfigError: an unknown key, or a value the flag would refuse, in one line.
+    """
+    out: dict[str, Any] = {}
+    for key, value in keywords.items():
+        setting = SETTINGS.get(key)
+        if setting is None:
+            raise ConfigError(
+                f"unknown scenario override {key!r} (valid: {', '.join(sorted(SETTINGS))})"
+            )
+        if value is not None:
+            out[key] = _setting_value(key, setting, value)
+    return out
+
+
+def number_list(text: str, flag: str) -> float | list[float]:
+    """``"0.05"`` or ``"0.05,0.04"`` as a number or a list; ConfigError naming ``flag`` if not."""
+    values: list[float] = []
+    for part in text.split(","):
+        try:
+            values.append(float(part))
+        except ValueError:
+            raise ConfigError(f"{flag}: {part.strip()!r} is not a number") from None
+    return values[0] if len(values) == 1 else values
+
+
+def _param_value(text: str) -> Any:
+    try:
+        value = float(text)
+    except ValueError:
+        return text
+    return value if math.isfinite(value) or text.lower() in ("nan", "inf", "-inf") else text
+
+
+def condition_overrides(settings: Mapping[str, Any]) -> dict[str, Any]:
+    """The ``[conditions]`` keys the condition settings set."""
+    out: dict[str, Any] = {}
+    for flag, key in (
+        ("payload", "payload_kg"),
+        ("noise_q", "noise_q_rad"),
+        ("noise_qd", "noise_qd_rad_s"),
+        ("seed", "seed"),
+        ("delay", "delay_steps"),
+        ("friction", "friction_nm"),
+        ("speed", "speed_rad_s"),
+        ("push_window", "tip_force_window_s"),
+    ):
+        value = settings.get(flag)
+        if value is not None:
+            out[key] = value
+    if settings.get("torque_limit") is not None:
+        limit = number_list(settings["torque_limit"], "--torque-limit")
+        out["torque_limit_nm"] = limit if isinstance(limit, list) else [limit]
+    if settings.get("push") is not None:
+        force = number_list(settings["push"], "--push")
+        if not isinstance(force, list) or len(force) != 2:
+            raise ConfigError(f"--push expects FX,FY in N, got {settings['push']!r}")
+        out["tip_force_n"] = force
+    if ("tip_force_n" in out) != ("tip_force_window_s" in out):
+        raise ConfigError("--push FX,FY and --push-window T0 T1 go together")
+    return out
+
+
+def _overrides(settings: Mapping[str, Any]) -> dict[str, Any]:
+    """The nested scenario mapping the settings say (what they override of a file's)."""
+    arm: dict[str, Any] = {}
+    if settings.get("links") is not None:
+        arm["links"] = settings["links"]
+    for key in ("lengths", "masses"):
+        if settings.get(key) is not None:
+            arm[key] = number_list(settings[key], f"--{key}")
+    if settings.get("plane") is not None:
+        arm["plane"] = settings["plane"]
+    trajectory: dict[str, Any] = {}
+    name = settings.get("trajectory")
+    if name is not None:
+        if name.lower().endswith(".csv") or Path(name).is_file():
+            if not Path(name).exists():  # said as the user wrote it
+                raise ConfigError(f"trajectory file {name} does not exist")
+            # Stored absolute, so the run's scenario.toml reruns from any directory.
+            trajectory = {"name": "csv", "params": {"path": absolute_path(name)}}
+        else:
+            trajectory = {"name": name}
+    for param, text in _param_items(settings.get("params") or ()):
+        param = param.strip()
+        if param == "path" and text.strip():
+            trajectory.setdefault("params", {})[param] = absolute_path(text.strip())
+        else:
+            trajectory.setdefault("params", {})[param] = _param_value(text.strip())
+    controller: dict[str, Any] = {}
+    for key in ("controller", "reduction", "split", "pi"):
+        value = settings.get(key)
+        if value is not None:
+            controller["name" if key == "controller" else key] = value
+    kp, ki, gain_set = settings.get("kp"), settings.get("ki"), settings.get("gains")
+    if gain_set is not None:
+        controller["gains"] = gain_set
+    if kp is not None or ki is not None:
+        controller["gains"] = {k: v for k, v in (("kp", kp), ("ki", ki)) if v is not None}
+        if gain_set is not None:
+            controller["gain_set"] = gain_set  # the set the other gain comes from
+    sim: dict[str, Any] = {}
+    for key in ("duration", "dt", "substeps", "integrator", "window"):
+        value = settings.get(key)
+        if value is not None:
+            sim[key] = value
+    out: dict[str, Any] = {}
+    for key, section in (
+        ("arm", arm),
+        ("trajectory", trajectory),
+        ("controller", controller),
+        ("sim", sim),
+    ):
+        if section:
+            out[key] = section
+    conditions = condition_overrides(settings)
+    if conditions:
+        out["conditions"] = conditions
+    if settings.get("name") is not None:
+        out["name"] = settings["name"]
+    return out
+
+
+def _param_items(params: Mapping[str, str] | Sequence[str]) -> list[tuple[str, str]]:
+    """Trajectory parameters as (key, text): of a mapping, or of the flags' ``KEY=VALUE`` items."""
+    items = []
+    for item in params.items() if isinstance(params, Mapping) else params:
+        key, value = item if isinstance(item, tuple) else item.partition("=")[::2]
+        if (not isinstance(item, tuple) and "=" not in item) or not key.strip():
+            shown = item if isinstance(item, str) else f"{key}={value}"
+            raise ConfigError(f"--param expects KEY=VALUE, got {shown!r}")
+        items.append((key, value))
+    return items
+
+
+def _table(mapping: Any, key: str) -> dict[str, Any]:
+    value = mapping.get(key) if isinstance(mapping, dict) else None
+    return value if isinstance(value, dict) else {}
+
+
+def _fill_gains_from_their_set(
+    base: dict[str, Any], overrides: dict[str, Any], registries: Registries
+) -> None:
+    """kp or ki alone keeps the other gain of the named set in force (gains or the file's).
+
+    ``--gains tuned --kp 100`` runs Kp = 100 with the tuned Ki, and a file's
+    ``gains = "tuned"`` with ``--kp 100`` likewise; an unknown set name is refused.
+    """
+    controller = overrides.get("controller", {})
+    gains = controller.get("gains")
+    set_name = controller.pop("gain_set", None)
+    if not isinstance(gains, dict):
+        return
+    file_gains = _table(base, "controller").get("gains")
+    if set_name is None and isinstance(file_gains, str):
+        set_name = file_gains
+    if set_name is None:
+        return  # merged over the file's table of gains, or the controller's default set
+    name = controller.get("name", _table(base, "controller").get("name", "virtual-link"))
+    if isinstance(name, str) and name in registries.controller_names():
+        named = named_gains(set_name, name)
+        controller["gains"] = {"kp": named.kp, "ki": named.ki, **gains}
+    if isinstance(file_gains, str):
+        # the file's named set is replaced (not merged) by the table built here
+        base["controller"] = {k: v for k, v in base["controller"].items() if k != "gains"}
+
+
+def _default_name(merged: dict[str, Any]) -> str:
+    """``TRAJECTORY-CONTROLLER``, a CSV trajectory by its file's stem."""
+    trajectory = _table(merged, "trajectory")
+    name = trajectory.get("name", "circle")
+    if name == "csv":
+        path = _table(trajectory, "params").get("path")
+        name = Path(path).stem if isinstance(path, str) and path else "csv"
+    return f"{name}-{_table(merged, 'controller').get('name', 'virtual-link')}"
+
+
+def scenario_from_settings(
+    settings: Mapping[str, Any],
+    registries: Registries,
+    *,
+    file: str | Path | None = None,
+    base: Mapping[str, Any] | None = None,
+    source: str | None = None,
+) -> Scenario:
+    """The validated scenario a file (or a base mapping) and settings describe together.
+
+    Args:
+        settings: By the names of `SETTINGS`, as the flags' parser gives them
+            (`check_settings` makes them of keywords): each overrides what the
+            file says.
+        registries: The controllers and trajectories names are checked against.
+        file: A scenario file the settings override.
+        base: The scenario mapping the settings override instead of a file's
+            (the Python API's `vlctrl.load_scenario` of a mapping or a `Scenario`).
+        source: Where the scenario came from, in errors (default: the file, or
+            ``command line``).
+    """
+    if base is not None:
+        base = merge_mappings({}, base)
+    else:
+        base = load_scenario_file(file) if file else {}
+    overrides = _overrides(settings)
+    _fill_gains_from_their_set(base, overrides, registries)
+    # links without lengths repeats a single file length rather than clashing with a list.
+    if "links" in overrides.get("arm", {}) and "lengths" not in overrides.get("arm", {}):
+        for key in ("lengths", "masses", "initial_angles"):
+            value = _table(base, "arm").get(key)
+            if isinstance(value, list) and len(value) != overrides["arm"]["links"]:
+                raise ConfigError(
+                    f"--links {overrides['arm']['links']} contradicts the "
+                    f"{len(value)} {key} in {file}"
+                )
+    merged = merge_mappings(base, overrides)
+    if "name" not in merged:
+        merged["name"] = _default_name(merged)
+    source = source or (str(file) if file else "command line")
+    return build_scenario(merged, registries, source=source)

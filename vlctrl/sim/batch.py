@@ -1,4 +1,4 @@
-"""Batched closed-loop runs: many scenarios' arms in one MjModel, stepped and scored together.
+"""Batched closed-loop runs: many scenarios' arms in one MjModel, stepped together.
 
 A sweep runs many scenarios that differ only in gains, trajectories, link
 lengths or masses. Stepping each alone pays MuJoCo's fixed cost per `mj_step`
@@ -24,29 +24,30 @@ Controllers:
   ``torques(t, q(B,N), qd(B,N))`` gives row b exactly as ``controllers[b]``
   would; the batch then asks it once a step for every arm.
 
-Both are `vlctrl.sim.loop.ArmSet` with ``isolate`` on. Runs are scored while
-they step, by `vlctrl.results.metrics.MetricsAccumulator` over chunks of
-`CHUNK_STEPS` steps (so memory does not grow with the duration; the
-references are evaluated per chunk too), and give the `Metrics` of a single
-run of the same scenario: the same steps, torques and errors, accumulated in
-the same chunks; ``wall_time_s`` is the arm's share of the batch's loop. An
-arm's numbers depend only on its own scenario, never on which arms share its
-batch or shard.
+Both are `vlctrl.sim.loop.ArmSet` with ``isolate`` on. A batch keeps no
+whole recording: it steps chunks of `CHUNK_STEPS` steps and hands each to the
+`vlctrl.recording.ChunkSink` it is given per shard (so memory does not grow
+with the duration; the references are evaluated per chunk too). The run
+pipeline (`vlctrl.pipeline.run_batch`) gives the metrics accumulator, so an
+arm scores as a single run of the same scenario: the same steps, torques and
+errors, accumulated in the same chunks; its ``wall_time_s`` is the arm's share
+of the batch's loop. An arm's numbers depend only on its own scenario, never
+on which arms share its batch or shard.
 
 Divergence: an arm whose controller returns a non-finite torque stops there,
 as a single run does. MuJoCo's warnings and its checks act on the whole
 combined model (a huge ctrl in one arm zeroes every arm's ctrl), so an arm
 whose torque exceeds MuJoCo's limit, or whose state makes MuJoCo warn, is
 taken out of the model (put at rest, no torque; the automatic reset is off)
-and rerun alone, as `vlctrl.sim.runner.run_scenario` runs it: its status, reason
-and numbers are exactly a single run's.
+and rerun alone, as `vlctrl.sim.runner.run_prepared` runs it: its recording,
+status and reason are exactly a single run's.
 """
 
 from __future__ import annotations
 
 import contextlib
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -54,28 +55,26 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from vlctrl.arm.kinematics import tip_position
 from vlctrl.arm.model import MJ_MAXVAL, initial_qpos
 from vlctrl.control.base import CompiledLaw, Controller
 from vlctrl.control.tip_pi import PARAMS_HEADER
 from vlctrl.errors import ConfigError
-from vlctrl.results.metrics import CHUNK_STEPS, Metrics, MetricsAccumulator
+from vlctrl.recording import CHUNK_STEPS, Chunk, ChunkSink, Recording
+from vlctrl.references.trajectories import Trajectory
 from vlctrl.scenario.specs import Scenario
-from vlctrl.sim.loop import (
-    ArmSet,
-    capture_mujoco_warnings,
-    compiled_loop_enabled,
-    divergence_reason,
-)
-from vlctrl.sim.runner import Prepared, run_prepared, score
+from vlctrl.sim.loop import ArmSet, compiled_loop_enabled, divergence_reason
+from vlctrl.sim.mujoco_warnings import capture_mujoco_warnings
+from vlctrl.sim.runner import Prepared, run_prepared
 
 __all__ = [
     "CHUNK_STEPS",
     "BatchRun",
+    "SinkFactory",
     "batch_key",
     "combined_model",
     "max_batch_size",
-    "run_batch",
+    "reference_groups",
+    "step_batch",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -84,21 +83,35 @@ _CHUNK_ELEMENTS = 2_000_000  # arms x links x CHUNK_STEPS of one recorded field 
 _MAX_BATCH = 128  # per-arm cost within 2 % of 256 arms; units short enough for progress
 
 
+# What a batch hands each shard's chunks to: made for the shard's arms, in their order.
+SinkFactory = Callable[[Sequence[Prepared]], ChunkSink]
+
+
 @dataclass(frozen=True)
 class BatchRun:
-    """One scenario's outcome in a batch.
+    """One scenario's outcome in a batch, as stepped (the pipeline scores it).
 
     Attributes:
         prepared: What ran.
-        metrics: Its metrics, those of a single run of the same scenario.
         mode: ``"batched"``, or ``"single"`` if it was rerun alone (MuJoCo warned).
         loop: ``"compiled"`` or ``"python"``: which loop stepped it.
+        status: ``"completed"`` or ``"diverged"`` (batched; a single run's is its recording's).
+        reason: Why it stopped early (empty if it completed).
+        wall_time_s: The arm's share of the batch's loop [s] (batched).
+        sink: The sink its chunks went to (batched, if the batch was given sinks).
+        row: Its arm's index in that sink.
+        recording: Its own run's recording (single), else None.
     """
 
     prepared: Prepared
-    metrics: Metrics
     mode: str
     loop: str
+    status: str = "completed"
+    reason: str = ""
+    wall_time_s: float = 0.0
+    sink: ChunkSink | None = None
+    row: int = 0
+    recording: Recording | None = None
 
 
 def batch_key(scenario: Scenario) -> tuple[object, ...]:
@@ -199,8 +212,22 @@ def combined_model(mjcfs: Sequence[str]) -> mujoco.MjModel:
 # The engine
 
 
+def reference_groups(
+    references: Sequence[Trajectory],
+) -> list[tuple[Trajectory, NDArray[np.intp]]]:
+    """Each distinct reference with its arms (ascending): evaluated once per chunk for them all.
+
+    Arms whose references give the same numbers (a sweep's gains on one path)
+    share one evaluation (`Trajectory.evaluation_key`).
+    """
+    groups: dict[object, list[int]] = {}
+    for b, reference in enumerate(references):
+        groups.setdefault(reference.evaluation_key(), []).append(b)
+    return [(references[arms[0]], np.array(arms)) for arms in groups.values()]
+
+
 class _Shard:
-    """Some arms of a batch in one combined model: stepped, scored and judged on their own.
+    """Some arms of a batch in one combined model: stepped and judged on their own.
 
     Nothing is shared between shards, so each can run on its own thread, and
     an arm's numbers do not depend on which shard it is in.
@@ -237,15 +264,7 @@ class _Shard:
             conditions=[p.scenario.conditions for p in prepared],
         )
         self.stop_step = np.full(arms, self.steps, dtype=np.int64)
-        self.scores = MetricsAccumulator(
-            [p.scenario.sim.resolved_window() for p in prepared],
-            links,
-            self.dt,
-            [
-                p.scenario.conditions.tip_force_window_s if p.scenario.conditions.pushes else None
-                for p in prepared
-            ],
-        )
+        self.sink: ChunkSink | None = None  # what each chunk is handed to once stepped
         chunk = min(CHUNK_STEPS, self.steps)
         # The records are ``(B, rows, .)`` views of steps-first memory: a row of every arm is
         # side by side, where the loop writes it and where the scores read it (steps first).
@@ -263,24 +282,17 @@ class _Shard:
             for law, lengths in zip(laws, self.lengths[:, 0], strict=True)
         ):
             self.tip_rec = _steps_first(arms, chunk, 2)
-        # Arms whose references give the same numbers (a sweep's gains on one path) share
-        # their evaluation: each distinct reference is evaluated once per chunk.
-        groups: dict[object, list[int]] = {}
-        for b, p in enumerate(prepared):
-            groups.setdefault(p.reference.evaluation_key(), []).append(b)
-        self.reference_groups = [
-            (prepared[arms_[0]].reference, np.array(arms_)) for arms_ in groups.values()
-        ]
+        self.reference_groups = reference_groups([p.reference for p in prepared])
         self.cancelled = False
 
     def run(self) -> None:
-        """Every chunk of the run (until `cancelled`), then `metrics` has each arm's numbers."""
+        """Every chunk of the run (until `cancelled`), each handed to the sink once stepped."""
         for first in range(0, self.steps, CHUNK_STEPS):
             if self.cancelled or not self.run_chunk(first):
                 return
 
     def run_chunk(self, first: int) -> bool:
-        """Step and score the chunk from step ``first``; False if no arm is left running."""
+        """Step the chunk from step ``first`` and hand it on; False if no arm is left running."""
         arms = self.arms
         rows = min(CHUNK_STEPS, self.steps - first)
         scored = arms.active.copy()
@@ -289,7 +301,18 @@ class _Shard:
         scored &= ~arms.redo
         stopped = scored & ~arms.active
         self.stop_step[stopped] = first + arms.stop_row[stopped]
-        self.score(first, rows, np.where(scored, arms.stop_row, 0))
+        if self.sink is not None:
+            tip = None if self.tip_rec is None else self.tip_rec[:, :rows]
+            self.sink.add(
+                Chunk(
+                    first=first,
+                    t=self.times[first : first + rows],
+                    q=self.q_rec[:, :rows],
+                    tau=self.tau_rec[:, :rows],
+                    tip=tip,
+                    valid_rows=np.where(scored, arms.stop_row, 0),
+                )
+            )
         return bool(arms.active.any())
 
     def run_rows(self, first: int, rows: int) -> None:
@@ -345,37 +368,12 @@ class _Shard:
         arms.stop(bad | culprits)
         arms.redo[culprits] = True
 
-    def score(self, first: int, rows: int, valid_rows: NDArray[np.int64]) -> None:
-        """Add the chunk's first ``valid_rows[b]`` rows of each arm to its scores."""
-        t = self.times[first : first + rows]
-        scored = np.flatnonzero(self.scores.error_span(t))
-        error = None
-        if scored.size:  # the tip error only where some arm's scores need it
-            arms = self.arms.arms
-            error = _steps_first(arms, rows, 2)
-            span = slice(int(scored[0]), int(scored[-1]) + 1)
-            in_span = error[:, span].transpose(1, 0, 2)  # steps first, as the memory is
-            for reference, group in self.reference_groups:
-                in_span[:, _index(group, arms)] = reference.position(t[span])[:, None, :]
-            tips = (
-                tip_position(self.lengths, self.q_rec[:, span])
-                if self.tip_rec is None
-                else self.tip_rec[:, span]
-            )
-            in_span -= tips.transpose(1, 0, 2)  # reference minus actual
-        self.scores.add(t, error, self.tau_rec[:, :rows], valid_rows)
-
-    def metrics(self, b: int, wall_time_s: float) -> Metrics:
-        """Arm ``b``'s metrics, as `vlctrl.results.metrics.compute_metrics` gives a single run."""
+    def outcome(self, b: int) -> tuple[str, str]:
+        """Arm ``b``'s status and reason: completed, or diverged at the step it stopped."""
         steps = int(self.stop_step[b])
-        diverged = steps < self.steps
-        return self.scores.metrics(
-            b,
-            steps_planned=self.steps,
-            status="diverged" if diverged else "completed",
-            reason=divergence_reason("torque", float(self.times[steps])) if diverged else "",
-            wall_time_s=wall_time_s,
-        )
+        if steps < self.steps:
+            return "diverged", divergence_reason("torque", float(self.times[steps]))
+        return "completed", ""
 
 
 def _index(arms_: NDArray[np.intp], arms: int) -> NDArray[np.intp] | slice:
@@ -398,14 +396,20 @@ def _stack(controllers: Sequence[Controller]) -> Controller | None:
     return stacked
 
 
-def run_batch(
-    prepared: Sequence[Prepared], *, threads: int = 1, compiled: bool = True
+def step_batch(
+    prepared: Sequence[Prepared],
+    sinks: SinkFactory | None = None,
+    *,
+    threads: int = 1,
+    compiled: bool = True,
 ) -> list[BatchRun]:
-    """Run prepared scenarios that share a `batch_key` together; results in input order.
+    """Step prepared scenarios that share a `batch_key` together; outcomes in input order.
 
     Args:
         prepared: The scenarios, from `vlctrl.sim.runner.prepare`; their
             controllers are reset here.
+        sinks: Makes, for each shard's arms, what its chunks are handed to
+            (`vlctrl.pipeline.run_batch` gives the metrics); None keeps nothing.
         threads: Shards (combined models) stepped on parallel threads, the
             arms split evenly among them. Only the compiled loop releases the
             GIL; other controllers run in one shard.
@@ -429,7 +433,11 @@ def run_batch(
         for has_law in (True, False):
             group = [b for b, law in enumerate(laws) if (law is not None) == has_law]
             by_arm.update(
-                zip(group, run_batch([prepared[b] for b in group], threads=threads), strict=True)
+                zip(
+                    group,
+                    step_batch([prepared[b] for b in group], sinks, threads=threads),
+                    strict=True,
+                )
             )
         return [by_arm[b] for b in range(len(prepared))]
     use_laws = (
@@ -446,6 +454,7 @@ def run_batch(
             subset = [prepared[b] for b in part]
             shards.append(_Shard(subset, [fast[b] for b in part] if use_laws else None))
             callbacks.enter_context(shards[-1].arms.callback())
+            shards[-1].sink = None if sinks is None else sinks(subset)
         for shard in shards:  # (a shard of one arm has arrays of another layout than the rest)
             shard.warm_up()
         start = time.perf_counter()  # as a single run's wall time: the loop alone
@@ -465,15 +474,12 @@ def run_batch(
     runs: list[BatchRun] = []
     for shard in shards:
         for b, p in enumerate(shard.prepared):
-            if shard.arms.redo[b]:
-                metrics, loop = _run_alone(p, compiled)
-                runs.append(BatchRun(p, metrics, "single", loop))
+            if shard.arms.redo[b]:  # a single run of it, as `vlctrl.sim.runner.run_prepared`
+                recording = run_prepared(p, compiled=compiled)
+                runs.append(BatchRun(p, "single", recording.loop, recording=recording))
             else:
-                runs.append(BatchRun(p, shard.metrics(b, share), "batched", shard.arms.loop))
+                status, reason = shard.outcome(b)
+                runs.append(
+                    BatchRun(p, "batched", shard.arms.loop, status, reason, share, shard.sink, b)
+                )
     return runs
-
-
-def _run_alone(prepared: Prepared, compiled: bool) -> tuple[Metrics, str]:
-    """A single run of ``prepared``, as `vlctrl.sim.runner.run_scenario` does it."""
-    recording = run_prepared(prepared, compiled=compiled)
-    return score(prepared, recording), recording.loop

@@ -47,16 +47,11 @@ from numpy.typing import NDArray
 from vlctrl import interrupts
 from vlctrl.arm.model import MJ_MAXVAL, reset_to_initial
 from vlctrl.control.base import CompiledLaw, Controller
+from vlctrl.recording import ListRecorder, Recorder, Recording, Sample
 from vlctrl.references.trajectories import Trajectory
 from vlctrl.scenario.specs import Conditions
 from vlctrl.sim.disturbances import NoiseSource, push_table, tip_bodies, torque_limits
-from vlctrl.sim.recording import (
-    ListRecorder,
-    Recorder,
-    Recording,
-    Sample,
-    capture_mujoco_warnings,
-)
+from vlctrl.sim.mujoco_warnings import capture_mujoco_warnings
 
 __all__ = [
     "ArmSet",

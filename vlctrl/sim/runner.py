@@ -1,8 +1,8 @@
-"""One run from a `Scenario`: model, reference, controller, closed loop, metrics.
+"""A `Scenario` made ready to step (model, reference, controller), and its closed loop.
 
-This is the data flow of vlctrl in one function, `run_scenario`; the CLI, the
-benchmark and the reproduction all go through it (or through `prepare` and
-`run_closed_loop` when they need the pieces).
+`prepare` builds what a run steps and `run_prepared` steps it, recording what
+it did; scoring and writing the recording are the run pipeline's
+(`vlctrl.pipeline`, where `run_scenario` goes from a scenario to its metrics).
 """
 
 from __future__ import annotations
@@ -19,29 +19,24 @@ from vlctrl.arm.model import compile_mjcf, render_mjcf
 from vlctrl.control.base import Controller, ControllerContext
 from vlctrl.control.registry import make_controller
 from vlctrl.errors import ConfigError
+from vlctrl.recording import Recorder, Recording
 from vlctrl.references.trajectories import (
     Trajectory,
     check_reachable,
     make_trajectory,
     speed_parameters,
 )
-from vlctrl.results.metrics import Metrics, compute_metrics
 from vlctrl.scenario.specs import Scenario
 from vlctrl.sim.loop import run_closed_loop
-from vlctrl.sim.recording import Recorder, Recording
 
 __all__ = [
     "Plant",
     "Prepared",
-    "RunResult",
     "controller_context",
     "prepare",
     "prepare_plant",
     "reference_parameters",
     "run_prepared",
-    "run_scenario",
-    "score",
-    "score_recording",
 ]
 
 
@@ -66,15 +61,6 @@ class Prepared:
     reference: Trajectory
     controller: Controller
     nominal_model: mujoco.MjModel | None = None
-
-
-@dataclass(frozen=True)
-class RunResult:
-    """A finished run: what ran, what it recorded, how it scored."""
-
-    prepared: Prepared
-    recording: Recording
-    metrics: Metrics
 
 
 @dataclass(frozen=True)
@@ -200,27 +186,3 @@ def run_prepared(
         compiled=compiled,
         conditions=scenario.conditions,
     )
-
-
-def score(prepared: Prepared, recording: Recording) -> Metrics:
-    """The metrics of a recording of ``prepared``: over its window, and its push if it has one."""
-    return score_recording(prepared.scenario, prepared.reference, recording)
-
-
-def score_recording(scenario: Scenario, reference: Trajectory, recording: Recording) -> Metrics:
-    """The metrics of a recording of ``scenario`` against its ``reference`` (as `score`)."""
-    conditions = scenario.conditions
-    return compute_metrics(
-        recording,
-        scenario.arm.lengths,
-        reference,
-        scenario.sim.resolved_window(),
-        push=conditions.tip_force_window_s if conditions.pushes else None,
-    )
-
-
-def run_scenario(scenario: Scenario, *, recorders: Sequence[Recorder] = ()) -> RunResult:
-    """Prepare and run ``scenario``, returning its recording and metrics."""
-    prepared = prepare(scenario)
-    recording = run_prepared(prepared, recorders=recorders)
-    return RunResult(prepared, recording, score(prepared, recording))

@@ -7,8 +7,9 @@ conditions applied by the same code: what the caller is shown is what a
 controller would see (`ArmSet.seen_state`: delay, sensor noise), the torque
 it gives is held over the step, clipped to the scenario's torque limits, and
 the tip is pushed when the scenario pushes it. It records every step as
-`vlctrl.sim.loop.run_closed_loop` does, so its `metrics` are a run's: fed the
-torques of the scenario's own controller, it gives the numbers of
+`vlctrl.sim.loop.run_closed_loop` does, so its `recording` is a run's: fed the
+torques of the scenario's own controller and scored by the run pipeline
+(`vlctrl.pipeline.runs.score_recording`), it gives the numbers of
 ``vlctrl run`` (tests/test_envs.py).
 """
 
@@ -24,11 +25,11 @@ from vlctrl.arm.kinematics import tip_position
 from vlctrl.arm.model import reset_to_initial
 from vlctrl.control.base import Controller
 from vlctrl.errors import ConfigError
-from vlctrl.results.metrics import Metrics
+from vlctrl.recording import Recording
 from vlctrl.scenario.specs import Scenario
-from vlctrl.sim.loop import ArmSet, capture_mujoco_warnings, divergence_reason
-from vlctrl.sim.recording import Recording
-from vlctrl.sim.runner import prepare_plant, score_recording
+from vlctrl.sim.loop import ArmSet, divergence_reason
+from vlctrl.sim.mujoco_warnings import capture_mujoco_warnings
+from vlctrl.sim.runner import prepare_plant
 
 __all__ = ["ArmStepper"]
 
@@ -173,7 +174,3 @@ class ArmStepper:
             reason=self.reason,
             loop="python",
         )
-
-    def metrics(self) -> Metrics:
-        """The run's metrics so far, as `vlctrl.sim.runner.score` gives a run's."""
-        return score_recording(self.scenario, self.reference, self.recording())

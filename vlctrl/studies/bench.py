@@ -44,13 +44,14 @@ import tomli_w
 
 from vlctrl.control.registry import check_controller, controller_names, outside_controllers
 from vlctrl.errors import ConfigError
+from vlctrl.pipeline.runs import prepare, run_scenario
+from vlctrl.pipeline.scenarios import scenario_from_mapping
 from vlctrl.results.outputs import atomic_write_json, atomic_write_text
 from vlctrl.results.records import versions
 from vlctrl.scenario import paper
 from vlctrl.scenario.gains import GAIN_SET_NAMES, TUNED_GAINS, describe_gains, paper_gains_apply
-from vlctrl.scenario.loading import load_toml_file, scenario_from_mapping
+from vlctrl.scenario.loading import load_toml_file
 from vlctrl.scenario.specs import PLANES, Conditions, Gains, Scenario, is_finite_number
-from vlctrl.sim.runner import prepare, run_scenario
 from vlctrl.studies.bench_figures import FIGURE_FILES, write_bench_figures
 from vlctrl.studies.bench_tables import (
     NOMINAL,

@@ -10,7 +10,7 @@ Scenarios that can share a combined MuJoCo model (`vlctrl.sim.batch.batch_key`:
 same link count, integrator, steps and gravity, same controller kind) are
 grouped, each group cut into units of at most `vlctrl.sim.batch.max_batch_size`
 arms and into at least as many units as the executor runs at once, and each
-unit is run as one batch (`vlctrl.sim.batch.run_batch`) on an executor
+unit is run as one batch (`vlctrl.pipeline.runs.run_batch`) on an executor
 (`vlctrl.studies.executors`). A batched arm's numbers depend only on its scenario,
 so the results are the same, bit for bit but for ``wall_time_s``, whatever
 the executor, the worker count and the cut; they equal those of single runs
@@ -27,11 +27,12 @@ from typing import Any
 import numpy as np
 
 from vlctrl.errors import VlctrlError
+from vlctrl.pipeline.runs import run_batch, run_scenario
 from vlctrl.results.metrics import Metrics
 from vlctrl.results.records import run_record
 from vlctrl.scenario.specs import Scenario
-from vlctrl.sim.batch import batch_key, max_batch_size, run_batch
-from vlctrl.sim.runner import Prepared, prepare, run_scenario
+from vlctrl.sim.batch import batch_key, max_batch_size
+from vlctrl.sim.runner import Prepared, prepare
 from vlctrl.studies.executors import EXECUTOR_NAMES, check_executor, open_executor
 
 __all__ = ["EXECUTORS", "SweepResult", "plan_units", "run_many", "run_one", "run_unit"]

@@ -35,9 +35,9 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 
 from vlctrl.control.registry import check_controller
+from vlctrl.pipeline.scenarios import scenario_from_mapping
 from vlctrl.results.metrics import Metrics
 from vlctrl.scenario.gains import GainSpace, gain_space
-from vlctrl.scenario.loading import scenario_from_mapping
 from vlctrl.scenario.specs import Gains, Scenario
 from vlctrl.studies.sweep import SweepResult, run_many
 

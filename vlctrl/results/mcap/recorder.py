@@ -42,6 +42,7 @@ from numpy.typing import NDArray
 from vlctrl import interrupts
 from vlctrl.arm.kinematics import absolute_angles, joint_positions, tip_position, tip_velocity
 from vlctrl.errors import ConfigError, OutputWriteError
+from vlctrl.recording import Recording, Sample
 from vlctrl.results import outputs
 from vlctrl.results.mcap.schemas import (
     CONTROLLER_SCHEMA_NAME,
@@ -53,7 +54,6 @@ from vlctrl.results.mcap.schemas import (
 from vlctrl.results.outputs import publish_temporary, temporary_for, write_error
 from vlctrl.results.records import versions
 from vlctrl.scenario.loading import scenario_to_mapping
-from vlctrl.sim.recording import Recording, Sample
 
 if TYPE_CHECKING:
     from vlctrl.sim.runner import Prepared

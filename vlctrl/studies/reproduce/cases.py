@@ -22,8 +22,9 @@ from pathlib import Path
 from typing import Any
 
 from vlctrl.errors import ConfigError
+from vlctrl.pipeline.scenarios import scenario_from_mapping
 from vlctrl.scenario import paper
-from vlctrl.scenario.loading import load_scenario_file, merge_mappings, scenario_from_mapping
+from vlctrl.scenario.loading import load_scenario_file, merge_mappings
 from vlctrl.scenario.specs import Gains, Scenario
 
 __all__ = [

@@ -20,11 +20,11 @@ from numpy.typing import NDArray
 
 from vlctrl.control.tip_pi import TipPIController
 from vlctrl.errors import VlctrlError
+from vlctrl.pipeline.runs import prepare, run_prepared, run_scenario, score
 from vlctrl.results.metrics import tip_error, window_mask
 from vlctrl.results.records import run_record
 from vlctrl.scenario.specs import Scenario
 from vlctrl.sim.batch import batch_key
-from vlctrl.sim.runner import prepare, run_prepared, run_scenario, score
 from vlctrl.studies.reproduce.analysis import (
     analyse_loop,
     drift,

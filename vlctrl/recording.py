@@ -1,24 +1,30 @@
-"""What a closed-loop run records, and the protocol of the recorders that watch it.
+"""What a closed-loop run records, and the protocols of those who watch it: the recording contract.
 
 The loop (`vlctrl.sim.loop`) stores, per control step, the time, the joint
 state and the torque applied (everything else, such as the tip and the
 reference, is derived from those afterwards) and hands samples to recorders
-(`Recorder`: the MCAP log, live plots) at their own rates.
+(`Recorder`: the MCAP log, live plots) at their own rates. A batch
+(`vlctrl.sim.batch`) keeps no whole recording: it hands each chunk of
+`CHUNK_STEPS` steps to a `ChunkSink` (the metrics accumulator, given by the
+run pipeline, `vlctrl.pipeline`).
+
+This module is a leaf: the stages that step (`vlctrl.sim`) and those that
+score and write (`vlctrl.results`) both import it, and it imports neither.
 """
 
 from __future__ import annotations
 
-import contextlib
-from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["ListRecorder", "Recorder", "Recording", "Sample", "capture_mujoco_warnings"]
+__all__ = ["CHUNK_STEPS", "Chunk", "ChunkSink", "ListRecorder", "Recorder", "Recording", "Sample"]
 
 FloatArray = NDArray[np.float64]
+
+CHUNK_STEPS = 1000  # steps per chunk a batch records and the metrics score, by every caller alike
 
 
 @dataclass
@@ -105,21 +111,41 @@ class Recorder(Protocol):
         """Close the output with the run's final recording."""
 
 
-@contextlib.contextmanager
-def capture_mujoco_warnings() -> Iterator[list[str]]:
-    """Collect MuJoCo's warning messages in a list instead of printing them to stderr.
+@dataclass(frozen=True)
+class Chunk:
+    """Consecutive control steps of a batch's arms, as the batch recorded them.
 
-    MuJoCo reports each kind of warning once per MjData through this hook.
+    The arrays are views of the batch's buffers, valid until the next chunk is
+    stepped: a sink reads them in `ChunkSink.add` and keeps what it needs.
+
+    Attributes:
+        first: Step index of the chunk's row 0.
+        t: Times [s], ``(K,)``.
+        q: Joint angles [rad], ``(B, K, N)``.
+        tau: Applied joint torques [N*m], ``(B, K, N)``.
+        tip: Tip positions [m] the compiled loop recorded, ``(B, K, 2)``, or None
+            (then they are those of ``q``).
+        valid_rows: Rows of each arm that count, ``(B,)``: all K for a running
+            arm, fewer for one that stopped in the chunk, 0 for one that had
+            stopped before it or is to be rerun alone.
     """
-    messages: list[str] = []
-    import mujoco
 
-    previous = mujoco.get_mju_user_warning()
-    mujoco.set_mju_user_warning(messages.append)
-    try:
-        yield messages
-    finally:
-        mujoco.set_mju_user_warning(previous)
+    first: int
+    t: FloatArray
+    q: FloatArray
+    tau: FloatArray
+    tip: FloatArray | None
+    valid_rows: NDArray[np.int64]
+
+
+class ChunkSink(Protocol):
+    """Something a batch hands each chunk to as it steps (the metrics, which score it).
+
+    `add` is called once per chunk, in step order, after the chunk is stepped.
+    """
+
+    def add(self, chunk: Chunk) -> None:
+        """Take one chunk (its arrays are views: copy what is kept)."""
 
 
 @dataclass

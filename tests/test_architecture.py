@@ -3,7 +3,9 @@
 The import graph is read from the source (every ``import`` and ``from ...
 import``, function-level ones included, ``if TYPE_CHECKING:`` blocks left
 out), so a cycle hidden behind a late import fails here as a top-level one
-would.
+would. It is checked twice: between modules, and between folders (each
+subpackage of ``vlctrl/`` one node, each top-level module its own), where
+data flows one way: no two folders import each other, directly or round a loop.
 """
 
 from __future__ import annotations
@@ -108,6 +110,115 @@ def test_the_import_graph_has_no_cycle() -> None:
         "vlctrl.scenario.paper",
     }
     assert _find_cycle(graph) is None, " -> ".join(_find_cycle(graph) or [])
+
+
+def _folder(module: str) -> str:
+    """The folder of ``vlctrl/`` a module is in (``sim``), or a top-level module's own name."""
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 else parts[0]
+
+
+def _folder_graph(graph: dict[str, set[str]]) -> dict[str, set[str]]:
+    """The module graph between folders: folder A -> B if a module of A imports one of B."""
+    folders: dict[str, set[str]] = {}
+    for source, targets in graph.items():
+        here = _folder(source)
+        folders.setdefault(here, set()).update(_folder(t) for t in targets if _folder(t) != here)
+    return folders
+
+
+def _imports_between(graph: dict[str, set[str]], a: str, b: str) -> list[str]:
+    """The module imports that make folder ``a`` import folder ``b`` (for messages)."""
+    return sorted(
+        f"{source} -> {target}"
+        for source, targets in graph.items()
+        if _folder(source) == a
+        for target in targets
+        if _folder(target) == b
+    )
+
+
+def _two_way(folders: dict[str, set[str]]) -> list[tuple[str, str]]:
+    return sorted((a, b) for a in folders for b in folders[a] if a < b and a in folders.get(b, ()))
+
+
+# Two-way imports known and being broken on another branch (issue 20, point 1: the control
+# step and the law). The test below fails as soon as one of them is gone, so that its entry
+# is removed with the merge that breaks it, and the check then covers it too.
+PENDING_TWO_WAY = {("control", "controller")}
+
+
+def test_no_two_folders_import_each_other() -> None:
+    graph = _graph()
+    folders = _folder_graph(graph)
+    assert {"sim", "results", "scenario", "control", "api", "vlctrl"} <= set(folders)
+    both = _two_way(folders)
+    assert PENDING_TWO_WAY <= set(both), f"no longer two-way: {PENDING_TWO_WAY - set(both)}"
+    new = [pair for pair in both if pair not in PENDING_TWO_WAY]
+    assert not new, "; ".join(
+        f"{a} <-> {b}: {_imports_between(graph, a, b)} / {_imports_between(graph, b, a)}"
+        for a, b in new
+    )
+
+
+def _without_pending(folders: dict[str, set[str]]) -> dict[str, set[str]]:
+    return {
+        a: {b for b in targets if (a, b) not in PENDING_TWO_WAY} for a, targets in folders.items()
+    }
+
+
+def test_the_folders_import_each_other_without_a_cycle() -> None:
+    folders = _without_pending(_folder_graph(_graph()))
+    assert _find_cycle(folders) is None, " -> ".join(_find_cycle(folders) or [])
+
+
+def _reachable(graph: dict[str, set[str]], start: str) -> set[str]:
+    seen: set[str] = set()
+    todo = [start]
+    while todo:
+        node = todo.pop()
+        for target in graph.get(node, ()):
+            if target not in seen:
+                seen.add(target)
+                todo.append(target)
+    return seen
+
+
+@pytest.mark.parametrize(
+    ("source", "target"),
+    [
+        ("sim", "results"),  # sim steps and records; scoring is the pipeline's
+        ("results", "sim"),  # results scores and writes what it is given
+        ("scenario", "control"),  # the scenario loader is given the registries
+        ("scenario", "references"),
+        ("api", "cli"),  # the API and the CLI are peers over the pipeline
+        ("recording", "sim"),  # the recording contract is a leaf
+        ("recording", "results"),
+    ],
+)
+def test_a_stage_does_not_reach_what_it_must_not(source: str, target: str) -> None:
+    folders = _without_pending(_folder_graph(_graph()))
+    reached = _reachable(folders, source)
+    assert target not in reached, f"{source} reaches {target} through {sorted(reached)}"
+
+
+def test_the_folder_checks_find_what_they_look_for() -> None:
+    graph = {
+        "vlctrl.sim.batch": {"vlctrl.results.metrics"},
+        "vlctrl.results.mcap.recorder": {"vlctrl.sim.recording"},
+        "vlctrl.api": {"vlctrl.pipeline.runs"},
+        "vlctrl.pipeline.runs": {"vlctrl.cli.run"},
+    }
+    folders = _folder_graph(graph)
+    assert folders == {
+        "sim": {"results"},
+        "results": {"sim"},
+        "api": {"pipeline"},
+        "pipeline": {"cli"},
+    }
+    assert _two_way(folders) == [("results", "sim")]
+    assert _find_cycle(folders) == ["results", "sim", "results"]
+    assert "cli" in _reachable(folders, "api")
 
 
 def test_the_cycle_finder_finds_a_cycle() -> None:

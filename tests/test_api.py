@@ -331,3 +331,20 @@ def test_import_vlctrl_stays_light_and_exports_the_api() -> None:
     ).stdout
     assert out.strip() == "[]"
     assert vlctrl.RunResult is vlctrl.api.RunResult
+
+
+def test_load_scenario_parses_no_command_line(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The keywords are settings, checked and merged as such: no argv is built or parsed."""
+
+    def refused(*args: Any, **kwargs: Any) -> None:
+        raise AssertionError("the API parsed a command line")
+
+    monkeypatch.setattr(argparse.ArgumentParser, "parse_known_args", refused)
+    scenario = vlctrl.load_scenario(
+        CASE1, links=4, lengths=0.04, params={"amplitude": 0.004}, push=(0.01, 0.0),
+        push_window=(0.2, 0.3), **SHORT,
+    )  # fmt: skip
+    assert scenario.arm.lengths == (0.04,) * 4 and scenario.trajectory.params["amplitude"] == 0.004
+    assert scenario.conditions.tip_force_n == (0.01, 0.0)
+    with pytest.raises(ConfigError, match="push-window: expected 2 arguments"):
+        vlctrl.load_scenario(push=(0.01, 0.0), push_window=0.2)

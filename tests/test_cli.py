@@ -229,3 +229,21 @@ def test_main_runs_twice_in_one_process_whatever_was_imported(
 
     assert main(["list"]) == 0 and main(["list"]) == 0
     assert "controllers:" in capsys.readouterr().out
+
+
+def test_the_scenario_flags_are_the_settings_the_api_takes() -> None:
+    """One list of settings: each flag of `vlctrl run`'s scenario is a keyword of the API."""
+    import argparse
+
+    from vlctrl.cli.scenario_args import add_scenario_arguments
+    from vlctrl.scenario.loading import SETTINGS
+
+    parser = argparse.ArgumentParser()
+    add_scenario_arguments(parser)
+    flags = {action.dest: action for action in parser._actions if action.option_strings}
+    flags["params"] = flags.pop("param")
+    flags.pop("help")
+    assert set(flags) == set(SETTINGS)
+    for key, setting in SETTINGS.items():
+        assert flags[key].option_strings[-1] == f"--{setting.flag}", key
+        assert tuple(flags[key].choices or ()) == setting.choices, key

@@ -1,13 +1,23 @@
-"""What the paper's controller does on the paper's arm: the headline numbers, as checks."""
+"""One run from a scenario to its metrics: the headline numbers as checks, and the pipeline.
+
+The pipeline's stages: `vlctrl.sim` steps and records (a batch hands its
+chunks to the sink it is given), `vlctrl.pipeline.runs` scores.
+"""
 
 from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import replace
 
 import numpy as np
 import pytest
 from helpers import short_scenario
 
-from vlctrl.pipeline.runs import RunResult, run_scenario
+from vlctrl.pipeline.runs import RunResult, run_batch, run_scenario
 from vlctrl.pipeline.scenarios import scenario_from_mapping
+from vlctrl.recording import CHUNK_STEPS, Chunk
+from vlctrl.sim.batch import step_batch
+from vlctrl.sim.runner import Prepared, prepare, run_prepared
 
 
 @pytest.fixture(scope="module")
@@ -59,3 +69,62 @@ def test_n_link_arms_run_under_both_reductions(links: int, reduction: str) -> No
     assert result.metrics.status == "completed"
     # measured 0.00491-0.00496 mm (y, the start-up floor) for 5 and 8 links, both reductions
     assert 0.0033 < max(result.metrics.rms_error_mm.values()) < 0.0075
+
+
+class _KeptChunks:
+    """A sink that keeps copies of every chunk it is handed."""
+
+    def __init__(self) -> None:
+        self.chunks: list[Chunk] = []
+
+    def add(self, chunk: Chunk) -> None:
+        self.chunks.append(
+            Chunk(
+                first=chunk.first,
+                t=chunk.t.copy(),
+                q=chunk.q.copy(),
+                tau=chunk.tau.copy(),
+                tip=None if chunk.tip is None else chunk.tip.copy(),
+                valid_rows=chunk.valid_rows.copy(),
+            )
+        )
+
+
+def test_a_batch_hands_each_chunk_to_its_sink_as_the_single_runs_record_it() -> None:
+    """sim steps and records, the sink scores: the chunks are the single runs' rows, in order."""
+    scenarios = [
+        short_scenario(sim={"duration": 0.25, "window": [0.05]}, controller={"gains": gains})
+        for gains in ("paper", "tuned")
+    ]
+    steps = scenarios[0].sim.steps
+    assert steps > 2 * CHUNK_STEPS  # several chunks, the last a short one
+    sinks: list[_KeptChunks] = []
+
+    def make_sink(prepared: Sequence[Prepared]) -> _KeptChunks:
+        assert [p.scenario for p in prepared] == scenarios
+        sinks.append(_KeptChunks())
+        return sinks[-1]
+
+    runs = step_batch([prepare(s) for s in scenarios], make_sink)
+    assert [(r.mode, r.status, r.sink, r.row) for r in runs] == [
+        ("batched", "completed", sinks[0], 0),
+        ("batched", "completed", sinks[0], 1),
+    ]
+    (sink,) = sinks
+    assert [c.first for c in sink.chunks] == list(range(0, steps, CHUNK_STEPS))
+    for b, scenario in enumerate(scenarios):
+        alone = run_prepared(prepare(scenario))
+        for name in ("t", "q", "tau"):
+            rows = [getattr(c, name) if name == "t" else getattr(c, name)[b] for c in sink.chunks]
+            np.testing.assert_array_equal(np.concatenate(rows), getattr(alone, name), err_msg=name)
+        assert all(int(c.valid_rows[b]) == c.t.shape[0] for c in sink.chunks)
+    # and the pipeline's sink, the metrics accumulator, scores them as a single run is scored
+    for scored, scenario in zip(run_batch([prepare(s) for s in scenarios]), scenarios, strict=True):
+        single = run_scenario(scenario).metrics
+        assert replace(scored.metrics, wall_time_s=0.0) == replace(single, wall_time_s=0.0)
+
+
+def test_a_batch_without_a_sink_steps_and_keeps_no_scores() -> None:
+    scenario = short_scenario(sim={"duration": 0.01, "window": [0.0]})
+    (run,) = step_batch([prepare(scenario)])
+    assert (run.mode, run.status, run.sink, run.recording) == ("batched", "completed", None, None)

@@ -130,7 +130,7 @@ ControllerArgument = Controller | ControllerFactory | str
 def _controller_choice(
     scenario: Scenario, controller: ControllerArgument | None
 ) -> tuple[Scenario, Controller | ControllerFactory | None]:
-    """The scenario as it will be recorded, and what `vlctrl.sim.runner.prepare` is to build.
+    """The scenario as it will be recorded, and what `vlctrl.pipeline.runs.prepare` is to build.
 
     The controller is recorded by name (an object by ``"module:QualName"``).
     For one that declares its gains (a gain space), a named gain set is
@@ -174,7 +174,7 @@ def make_controller(
         controller: Another controller, as `run` takes it.
     """
     scenario, choice = _controller_choice(_as_scenario(scenario), controller)
-    return runner.prepare(scenario, controller=choice).controller
+    return pipeline.prepare(scenario, controller=choice).controller
 
 
 def controller_context(scenario: ScenarioSource) -> ControllerContext:
@@ -313,9 +313,9 @@ def run(
     for flag, value in (("log", log), ("figures", figures), ("force", force)):
         if not isinstance(value, bool):
             raise ConfigError(f"{flag} must be True or False, got {value!r}")
-    prepared = runner.prepare(scenario, controller=choice)
+    prepared = pipeline.prepare(scenario, controller=choice)
     if out is None:
-        recording = runner.run_prepared(prepared, compiled=compiled)
+        recording = pipeline.run_prepared(prepared, compiled=compiled)
         result = pipeline.RunResult(prepared, recording, pipeline.score(prepared, recording))
         record = run_record(
             prepared.scenario,

@@ -40,7 +40,6 @@ from vlctrl.results.records import run_record
 from vlctrl.scenario.gains import GAIN_SET_NAMES, GAIN_SPACES, named_gains, paper_gains_apply
 from vlctrl.scenario.loading import check_settings, default_gain_set, scenario_to_mapping
 from vlctrl.scenario.specs import Scenario
-from vlctrl.sim import runner
 
 __all__ = [
     "RunRecording",
@@ -180,7 +179,7 @@ def make_controller(
 def controller_context(scenario: ScenarioSource) -> ControllerContext:
     """What the scenario's controller factory is given (spec, arm, reference, dt, nominal model)."""
     scenario = _as_scenario(scenario)
-    return runner.controller_context(scenario, runner.prepare_plant(scenario))
+    return pipeline.controller_context(scenario, pipeline.prepare_plant(scenario))
 
 
 # ---------------------------------------------------------------------------

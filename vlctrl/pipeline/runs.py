@@ -1,6 +1,7 @@
 """Runs from start to end: prepare -> run -> score -> write, for one scenario or a batch.
 
-`vlctrl.sim` steps and records (`prepare`, `run_prepared`, `step_batch`);
+`vlctrl.sim` steps and records (`prepare`, `run_prepared`, `step_batch`; the
+first two, with `prepare_plant` and `controller_context`, are this module's too);
 `vlctrl.results` scores (`MetricsAccumulator`) and writes (`execute`, the run
 directory). This module joins them: a single run is scored from its recording,
 a batch chunk by chunk as it steps (`_BatchScores`, the sink each shard hands
@@ -24,14 +25,16 @@ from vlctrl.results.metrics import Metrics, MetricsAccumulator, compute_metrics
 from vlctrl.results.run_dir import RunOutcome, RunResult, WrittenRun, claimed, execute
 from vlctrl.scenario.specs import Scenario
 from vlctrl.sim.batch import reference_groups, step_batch
-from vlctrl.sim.runner import Prepared, prepare, run_prepared
+from vlctrl.sim.runner import Prepared, controller_context, prepare, prepare_plant, run_prepared
 
 __all__ = [
     "BatchResult",
     "Prepared",
     "RunResult",
     "WrittenRun",
+    "controller_context",
     "prepare",
+    "prepare_plant",
     "run_batch",
     "run_into_dir",
     "run_prepared",

@@ -472,25 +472,28 @@ def _converted(text: str, kind: type, setting: Setting) -> Any:
         raise ConfigError(f"{setting.flag}: invalid {kind.__name__} value: {text!r}") from None
 
 
-def _setting_value(key: str, setting: Setting, value: Any) -> Any:
-    """``value`` as the flag's parser gives it, refused as it refuses a bad one."""
-    kind = setting.kind
-    if kind == "params":
+def _setting_text(key: str, setting: Setting, value: Any) -> Any:
+    """``value`` as the command line would give it: text, a list of texts, a mapping of texts."""
+    if setting.kind == "params":
         if not isinstance(value, Mapping):
             raise ConfigError(f"{key} must be a mapping of trajectory parameters, got {value!r}")
         return {str(name): _text(v, f"{key}.{name}") for name, v in value.items()}
-    if kind in ("floats", "pair"):
-        values = [_converted(_text(v, key), float, setting) for v in _as_list(value)]
-        if kind == "floats" and not values:
-            raise ConfigError(f"{setting.flag}: expected at least one argument")
-        if kind == "pair" and len(values) != 2:
-            raise ConfigError(f"{setting.flag}: expected 2 arguments")
-        return values
-    if kind == "numbers" and _is_sequence(value):  # what the command line writes 0.05,0.04
+    if setting.kind in ("floats", "pair"):
+        return [_text(v, key) for v in _as_list(value)]
+    if _is_sequence(value):  # the command line's 0.05,0.04
         return ",".join(_text(v, key) for v in value)
-    if _is_sequence(value):
-        value = ",".join(_text(v, key) for v in value)
-    text = _text(value, key)
+    return _text(value, key)
+
+
+def _setting_value(setting: Setting, text: Any) -> Any:
+    """The setting's text as the flag's parser gives it, refused as it refuses a bad one."""
+    kind = setting.kind
+    if kind in ("floats", "pair"):
+        if kind == "floats" and not text:
+            raise ConfigError(f"{setting.flag}: expected at least one argument")
+        if kind == "pair" and len(text) != 2:
+            raise ConfigError(f"{setting.flag}: expected 2 arguments")
+        return [_converted(item, float, setting) for item in text]
     if kind == "int":
         return _converted(text, int, setting)
     if kind == "float":
@@ -509,23 +512,27 @@ def check_settings(keywords: Mapping[str, Any]) -> dict[str, Any]:
     """Keywords by the settings' names as the flags' parser gives them, checked as it checks them.
 
     Keys are the flags' names with ``_`` for ``-`` (``noise_q`` is ``--noise-q``);
-    ``params`` is a mapping of trajectory parameters. A list goes where a flag
-    takes several values (``window=(0, 0.5)``, ``lengths=[0.05, 0.04]``); None
+    ``params`` (or ``param``) is a mapping of trajectory parameters. A list
+    goes where a flag takes several values (``window=(0, 0.5)``, ``lengths=[0.05, 0.04]``); None
     leaves a key unset. Numbers are taken exactly (a float by its repr).
 
     Raises:
         ConfigError: an unknown key, or a value the flag would refuse, in one line.
     """
-    out: dict[str, Any] = {}
-    for key, value in keywords.items():
+    # As the flags: every keyword is first written as text (an unknown key or a value that
+    # is no number or name refused there), then each is parsed as its flag parses it.
+    texts: dict[str, Any] = {}
+    for given, value in keywords.items():
+        key = "params" if given == "param" else given  # the flag's own name, as the flag takes
         setting = SETTINGS.get(key)
         if setting is None:
-            raise ConfigError(
-                f"unknown scenario override {key!r} (valid: {', '.join(sorted(SETTINGS))})"
-            )
+            valid = ", ".join(sorted(SETTINGS))
+            raise ConfigError(f"unknown scenario override {given!r} (valid: {valid})")
         if value is not None:
-            out[key] = _setting_value(key, setting, value)
-    return out
+            text = _setting_text(given, SETTINGS[key], value)
+            # param and params both given: both sets of parameters, as two --param lists
+            texts[key] = {**texts[key], **text} if key == "params" and key in texts else text
+    return {key: _setting_value(SETTINGS[key], text) for key, text in texts.items()}
 
 
 def number_list(text: str, flag: str) -> float | list[float]:

@@ -4,7 +4,7 @@
 first two, with `prepare_plant` and `controller_context`, are this module's too);
 `vlctrl.results` scores (`MetricsAccumulator`) and writes (`execute`, the run
 directory). This module joins them: a single run is scored from its recording,
-a batch chunk by chunk as it steps (`_BatchScores`, the sink each shard hands
+a batch chunk by chunk as it steps (`BatchScores`, the sink each shard hands
 its chunks to), so the two give the same numbers bit for bit.
 """
 
@@ -29,6 +29,7 @@ from vlctrl.sim.runner import Prepared, controller_context, prepare, prepare_pla
 
 __all__ = [
     "BatchResult",
+    "BatchScores",
     "Prepared",
     "RunResult",
     "WrittenRun",
@@ -176,7 +177,7 @@ def run_batch(
 ) -> list[BatchResult]:
     """Run prepared scenarios that share a `vlctrl.sim.batch.batch_key` together, scored.
 
-    Each shard's chunks are scored as they are stepped (`_BatchScores`), so
+    Each shard's chunks are scored as they are stepped (`BatchScores`), so
     memory does not grow with the duration; an arm rerun alone is scored from
     its recording, as a single run is. Results in input order.
 
@@ -189,11 +190,11 @@ def run_batch(
         ConfigError: if the scenarios do not share a batch key.
     """
     results: list[BatchResult] = []
-    for run in step_batch(prepared, _BatchScores, threads=threads, compiled=compiled):
+    for run in step_batch(prepared, BatchScores, threads=threads, compiled=compiled):
         if run.recording is not None:
             metrics = score(run.prepared, run.recording)
         else:
-            assert isinstance(run.sink, _BatchScores)
+            assert isinstance(run.sink, BatchScores)
             metrics = run.sink.scores.metrics(
                 run.row,
                 steps_planned=run.prepared.scenario.sim.steps,
@@ -205,8 +206,11 @@ def run_batch(
     return results
 
 
-class _BatchScores:
+class BatchScores:
     """The metrics of a shard's arms, fed each chunk as the batch steps it (a `ChunkSink`).
+
+    Made by `step_batch` for each shard (``sinks``), or set as a shard's ``sink``
+    by hand to score a shard stepped chunk by chunk.
 
     The tip error of a chunk is computed where some arm's scores need it
     (`MetricsAccumulator.error_span`), each distinct reference evaluated once

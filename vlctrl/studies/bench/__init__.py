@@ -24,7 +24,7 @@ fold of the virtual-link reduction (eq. 15's zeta1 = zeta2 = theta3/2 holds
 only for equal links). Every arm starts with the paper's total bend spread over
 its joints (`vlctrl.scenario.specs.default_initial_angles`), and every
 reference of the matrix stays inside every arm's reach (checked by
-`vlctrl.sim.runner.prepare` for each run, and by tests/test_bench.py).
+`vlctrl.pipeline.runs.prepare` for each run, and by tests/test_bench.py).
 
 The conditions (nominal, payload, noise, torque-limit, delay, friction, push,
 and any ``[condition.NAME]`` table of a config) are what the runs meet beyond

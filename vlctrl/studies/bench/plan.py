@@ -1,7 +1,7 @@
 """A bench matrix as cells: each coordinate's scenario, or why it does not apply.
 
 `plan` turns a `BenchMatrix` into `Cell` s in run order, builds each cell's
-scenario through `vlctrl.scenario.loading.scenario_from_mapping` (so a cell is
+scenario through `vlctrl.pipeline.scenarios.scenario_from_mapping` (so a cell is
 validated as a scenario file is), and names the cells that do not apply (the
 paper's gains for a controller without the paper's tip PI, mink when it is not
 installed).
@@ -15,8 +15,8 @@ from typing import Any
 
 from vlctrl.control.registry import check_controller
 from vlctrl.errors import ConfigError
+from vlctrl.pipeline.scenarios import scenario_from_mapping
 from vlctrl.scenario.gains import TUNED_GAINS, paper_gains_apply
-from vlctrl.scenario.loading import scenario_from_mapping
 from vlctrl.scenario.specs import Scenario
 from vlctrl.studies.bench.matrix import ARMS, BenchMatrix
 from vlctrl.studies.bench.presets import ArmPreset, conditions_mapping

@@ -16,9 +16,9 @@ from typing import Any
 
 import tomli_w
 
+from vlctrl.pipeline.runs import prepare, run_scenario
 from vlctrl.results.outputs import atomic_write_json, atomic_write_text
 from vlctrl.results.records import versions
-from vlctrl.sim.runner import prepare, run_scenario
 from vlctrl.studies.bench.matrix import ARMS, BenchMatrix, matrix_to_mapping
 from vlctrl.studies.bench.plan import BenchPlan, Cell, cell_scenario, not_applicable
 from vlctrl.studies.bench.report import render_results

@@ -34,6 +34,7 @@ COMMANDS = {
     "bench": "run the benchmark matrix and write DIR/results.md",
     "validate": "compare MuJoCo with the bond-graph reference on one scenario",
     "reproduce": "reproduce the paper's three cases and write DIR/report.md",
+    "results": "show, filter and compare results stores (runs.parquet of a bench or sweep)",
 }
 # A command's module, where its name would shadow a standard-library module.
 _MODULES = {"inspect": "inspect_log"}

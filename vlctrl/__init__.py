@@ -2,7 +2,8 @@
 
 The Python API (docs/api.md): `load_scenario`, `run` (a `RunResult` with the
 metrics.json record and the run's arrays), `make_controller`, the `Controller`
-base class and `register_controller`. ``vlctrl.RunResult`` is the API's
+base class and `register_controller`, and `linearize` (the loop as python-control
+systems). ``vlctrl.RunResult`` is the API's
 result (`vlctrl.api.RunResult`); the closed loop's own is
 `vlctrl.sim.runner.RunResult`, the ``run`` of the API's.
 
@@ -32,6 +33,7 @@ _EXPORTS = {
     "TrajectorySpec": "vlctrl.scenario.specs",
     "VirtualArm": "vlctrl.controller",
     "VlctrlError": "vlctrl.errors",
+    "linearize": "vlctrl.linear",
     "load_scenario": "vlctrl.api",
     "make_controller": "vlctrl.api",
     "reduce_chain": "vlctrl.controller",
@@ -55,6 +57,7 @@ __all__ = [
     "VirtualArm",
     "VlctrlError",
     "__version__",
+    "linearize",
     "load_scenario",
     "make_controller",
     "reduce_chain",
@@ -75,6 +78,7 @@ if TYPE_CHECKING:
     from vlctrl.control.registry import register_controller
     from vlctrl.controller import VirtualArm, reduce_chain
     from vlctrl.errors import VlctrlError
+    from vlctrl.linear import linearize
     from vlctrl.scenario.gains import GainSpace
     from vlctrl.scenario.specs import (
         ArmParams,

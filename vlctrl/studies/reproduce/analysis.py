@@ -1,19 +1,12 @@
 r"""What the reproduction report's analysis measures: linearised loop, drift, gravity, errata.
 
-- `linearise_arm`: the arm's joint-velocity dynamics about its initial
-  configuration, twice and independently: continuous, from central finite
-  differences of MuJoCo's forward dynamics (``mj_forward``'s ``qacc``), and
-  discrete, from central finite differences of one control step of
-  ``mj_step`` (RK4, torque held: what the digital controller sees). MuJoCo's
-  own ``mjd_transitionFD`` does not support RK4, hence our own differences.
-  In the horizontal plane the joint angles do not enter the velocity
-  dynamics at rest (no gravity work, no Coriolis at zero velocity), so the
-  velocity states are the whole loop.
-- `analyse_loop`: the tip-velocity PI of Fig. 8 closed around that model
-  through the torque map at q0 (the virtual-link map of eq. 18, or J^T), and
-  python-control's view of it: poles, stability margins, closed-loop
-  bandwidth, step response, and the tracking error the linear loop predicts
-  for a trajectory, to compare with the simulated one.
+- `analyse_loop`: the tip-velocity PI of Fig. 8 closed around the arm
+  linearised about its initial configuration (`vlctrl.linear.linearize`: the
+  plant from finite differences of MuJoCo, both PI forms, the torque map at q0
+  as a gain: the virtual-link map of eq. 18, or J^T), and python-control's view
+  of it: poles, stability margins, closed-loop bandwidth, step response, and
+  the tracking error the linear loop predicts for a trajectory, to compare with
+  the simulated one.
 - `drift`: how the joint angles move from one period of the reference to the
   next while the tip returns to the same point (the self-motion of a
   redundant arm).
@@ -35,10 +28,10 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from vlctrl.arm.kinematics import reach, tip_jacobian, tip_position, tip_velocity
+from vlctrl.arm.kinematics import reach, tip_position, tip_velocity
 from vlctrl.arm.model import build_model, reset_to_initial
 from vlctrl.control.pi import DiscretePI, pi_transfer_function
-from vlctrl.control.tip_pi import TipPIController
+from vlctrl.linear import LinearArm, linearise_arm, linearize, torque_map
 from vlctrl.references.trajectories import (
     EIGHT_DEFAULT_F0,
     SinusoidTrajectory,
@@ -47,7 +40,6 @@ from vlctrl.references.trajectories import (
 )
 from vlctrl.scenario import paper
 from vlctrl.scenario.specs import ArmParams, Scenario
-from vlctrl.sim.runner import prepare
 
 __all__ = [
     "DriftResult",
@@ -70,113 +62,7 @@ FloatArray = NDArray[np.float64]
 
 
 # ---------------------------------------------------------------------------
-# Linearisation
-
-
-@dataclass(frozen=True)
-class LinearArm:
-    """The arm's joint-velocity dynamics about (q0, q' = 0, tau = 0).
-
-    Attributes:
-        q0: Initial joint angles [rad].
-        jacobian: Tip Jacobian J(q0) [m/rad], ``(2, N)``.
-        a_continuous: d(q'')/d(q') [1/s], ``(N, N)``.
-        b_continuous: d(q'')/d(tau) [1/(kg m^2)], ``(N, N)`` (= M^-1).
-        a_discrete: d(q'[k+1])/d(q'[k]) over one control step [-].
-        b_discrete: d(q'[k+1])/d(tau[k]) [s/(kg m^2)].
-        position_coupling: max |d(q'[k+1])/d(q[k])| [1/s] (0 if the angles do not matter).
-        dt: Control step [s].
-    """
-
-    q0: FloatArray
-    jacobian: FloatArray
-    a_continuous: FloatArray
-    b_continuous: FloatArray
-    a_discrete: FloatArray
-    b_discrete: FloatArray
-    position_coupling: float
-    dt: float
-
-
-def linearise_arm(scenario: Scenario, *, eps: float = 1e-6) -> LinearArm:
-    """Linearise the scenario's arm about its initial configuration at rest (both ways)."""
-    model = build_model(scenario.arm, scenario.sim)
-    data = mujoco.MjData(model)
-    reset_to_initial(model, data)
-    n = model.nv
-    q0 = data.qpos.copy()
-    zero = np.zeros(n)
-    substeps = scenario.sim.substeps
-
-    def acceleration(q: FloatArray, qd: FloatArray, tau: FloatArray) -> FloatArray:
-        data.qpos[:], data.qvel[:], data.ctrl[:] = q, qd, tau
-        mujoco.mj_forward(model, data)
-        return data.qacc.copy()
-
-    def step(q: FloatArray, qd: FloatArray, tau: FloatArray) -> FloatArray:
-        mujoco.mj_resetData(model, data)
-        data.qpos[:], data.qvel[:], data.ctrl[:] = q, qd, tau
-        mujoco.mj_step(model, data, substeps)
-        return data.qvel.copy()
-
-    a_c, b_c = np.zeros((n, n)), np.zeros((n, n))
-    a_d, b_d, coupling = np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n))
-    for i in range(n):
-        e = np.zeros(n)
-        e[i] = eps
-        a_c[:, i] = (acceleration(q0, e, zero) - acceleration(q0, -e, zero)) / (2 * eps)
-        b_c[:, i] = (acceleration(q0, zero, e) - acceleration(q0, zero, -e)) / (2 * eps)
-        a_d[:, i] = (step(q0, e, zero) - step(q0, -e, zero)) / (2 * eps)
-        b_d[:, i] = (step(q0, zero, e) - step(q0, zero, -e)) / (2 * eps)
-        coupling[:, i] = (step(q0 + e, zero, zero) - step(q0 - e, zero, zero)) / (2 * eps)
-    lengths = np.asarray(scenario.arm.lengths)
-    return LinearArm(
-        q0=q0,
-        jacobian=tip_jacobian(lengths, q0),
-        a_continuous=a_c,
-        b_continuous=b_c,
-        a_discrete=a_d,
-        b_discrete=b_d,
-        position_coupling=float(np.max(np.abs(coupling))),
-        dt=scenario.sim.dt,
-    )
-
-
-def torque_map(scenario: Scenario, q: FloatArray | None = None) -> FloatArray:
-    """d(tau)/dF [m], ``(N, 2)``: the tip-PI controller's map from tip effort to torques at q.
-
-    The very map the scenario's controller runs (`TipPIController.torque_map`:
-    for ``virtual-link`` and ``virtual-link-posture`` S^T J_v^T, eq. 18; for
-    ``jacobian-transpose`` J^T), linearised by `TorqueMap.matrix`.
-    """
-    controller = prepare(scenario).controller
-    if not isinstance(controller, TipPIController):
-        raise ValueError(f"{scenario.controller.name} has no tip-PI torque map")
-    q_ = np.asarray(scenario.arm.initial_angles if q is None else q, dtype=float)
-    return controller.torque_map.matrix(q_)
-
-
-# ---------------------------------------------------------------------------
-# The closed loop and python-control
-
-
-def _continuous_loop(arm: LinearArm, tmap: FloatArray, kp: float, ki: float) -> control.StateSpace:
-    """v_ref -> v, states [q' (N), integral (2)]: F = Kp e + Ki int e, e = v_ref - J q'."""
-    j, a, b = arm.jacobian, arm.a_continuous, arm.b_continuous @ tmap
-    a_cl = np.block([[a - kp * b @ j, ki * b], [-j, np.zeros((2, 2))]])
-    b_cl = np.vstack([kp * b, np.eye(2)])
-    c_cl = np.hstack([j, np.zeros((2, 2))])
-    return control.ss(a_cl, b_cl, c_cl, np.zeros((2, 2)))
-
-
-def _discrete_loop(arm: LinearArm, tmap: FloatArray, pi: DiscretePI) -> control.StateSpace:
-    """The loop as the digital controller runs it (`vlctrl.control.pi.DiscretePI`, torque held)."""
-    j, a, b = arm.jacobian, arm.a_discrete, arm.b_discrete @ tmap
-    d, g, dt = pi.direct, pi.integral_gain, pi.dt
-    a_cl = np.block([[a - d * b @ j, g * b], [-dt * j, np.eye(2)]])
-    b_cl = np.vstack([d * b, dt * np.eye(2)])
-    c_cl = np.hstack([j, np.zeros((2, 2))])
-    return control.ss(a_cl, b_cl, c_cl, np.zeros((2, 2)), dt)
+# The closed loop and python-control (the systems themselves: `vlctrl.linear.linearize`)
 
 
 def _response(sys: control.StateSpace, omega: float) -> NDArray[np.complex128]:
@@ -269,8 +155,8 @@ def analyse_loop(scenario: Scenario, arm: LinearArm | None = None) -> LoopAnalys
     gains = scenario.controller.gains
     tmap = torque_map(scenario, arm.q0)
     pi = DiscretePI.from_gains(gains.kp, gains.ki, scenario.sim.dt)
-    cont = _continuous_loop(arm, tmap, gains.kp, gains.ki)
-    disc = _discrete_loop(arm, tmap, pi)
+    cont = linearize(scenario, pi="continuous", arm=arm).closed_loop
+    disc = linearize(scenario, pi="tustin", arm=arm).closed_loop
     nyquist = math.pi / arm.dt
     mobility = arm.jacobian @ arm.b_continuous @ tmap
     eigenvalues, directions = np.linalg.eig(mobility)

@@ -2,10 +2,10 @@
 
 The Python API (docs/api.md): `load_scenario`, `run` (a `RunResult` with the
 metrics.json record and the run's arrays), `make_controller`, the `Controller`
-base class and `register_controller`. ``vlctrl.RunResult`` is the API's
-result (`vlctrl.api.RunResult`); the run pipeline's own is
-`vlctrl.results.run_dir.RunResult` (also `vlctrl.pipeline.runs.RunResult`),
-the ``run`` of the API's.
+base class and `register_controller`, and `linearize` (the loop as python-control
+systems). ``vlctrl.RunResult`` is the API's result (`vlctrl.api.RunResult`); the
+run pipeline's own is `vlctrl.results.run_dir.RunResult` (also
+`vlctrl.pipeline.runs.RunResult`), the ``run`` of the API's.
 
 The public names below are imported on first use, so ``import vlctrl`` loads
 neither MuJoCo nor numba (nor scipy, python-control or matplotlib).
@@ -33,6 +33,7 @@ _EXPORTS = {
     "TrajectorySpec": "vlctrl.scenario.specs",
     "VirtualArm": "vlctrl.controller",
     "VlctrlError": "vlctrl.errors",
+    "linearize": "vlctrl.sim.linear",
     "load_scenario": "vlctrl.api",
     "make_controller": "vlctrl.api",
     "reduce_chain": "vlctrl.controller",
@@ -56,6 +57,7 @@ __all__ = [
     "VirtualArm",
     "VlctrlError",
     "__version__",
+    "linearize",
     "load_scenario",
     "make_controller",
     "reduce_chain",
@@ -77,6 +79,7 @@ if TYPE_CHECKING:
     from vlctrl.controller import VirtualArm, reduce_chain
     from vlctrl.errors import VlctrlError
     from vlctrl.pipeline.runs import run_scenario
+    from vlctrl.sim.linear import linearize
     from vlctrl.scenario.gains import GainSpace
     from vlctrl.scenario.specs import (
         ArmParams,

@@ -17,7 +17,7 @@ import matplotlib
 import numpy as np
 
 import vlctrl
-from vlctrl.scenario.loading import scenario_from_mapping
+from vlctrl.pipeline.scenarios import scenario_from_mapping
 
 matplotlib.use("Agg")
 

@@ -11,8 +11,8 @@ import pytest
 
 import vlctrl
 from vlctrl.errors import ConfigError
+from vlctrl.pipeline.scenarios import scenario_from_mapping
 from vlctrl.sim.linear import LinearLoop, linearise_arm, linearize
-from vlctrl.scenario.loading import scenario_from_mapping
 
 FREQUENCIES = np.geomspace(0.1, 3000.0, 9)  # rad/s, below the 10 kHz loop's Nyquist rate
 

@@ -79,7 +79,6 @@ if TYPE_CHECKING:
     from vlctrl.controller import VirtualArm, reduce_chain
     from vlctrl.errors import VlctrlError
     from vlctrl.pipeline.runs import run_scenario
-    from vlctrl.sim.linear import linearize
     from vlctrl.scenario.gains import GainSpace
     from vlctrl.scenario.specs import (
         ArmParams,
@@ -89,6 +88,7 @@ if TYPE_CHECKING:
         SimParams,
         TrajectorySpec,
     )
+    from vlctrl.sim.linear import linearize
 
 
 def __getattr__(name: str) -> Any:

@@ -421,6 +421,8 @@ def conditions_from_mapping(data: Mapping[str, Any], *, where: str) -> Condition
     ``where`` (the file and table) starts every error message.
     """
     return _conditions_from(data, where)
+
+
 # ---------------------------------------------------------------------------
 # Settings: the flags of `vlctrl run` and the keywords of `vlctrl.load_scenario`
 

@@ -31,7 +31,6 @@ from numpy.typing import NDArray
 from vlctrl.arm.kinematics import reach, tip_position, tip_velocity
 from vlctrl.arm.model import build_model, reset_to_initial
 from vlctrl.control.pi import DiscretePI, pi_transfer_function
-from vlctrl.sim.linear import LinearArm, linearise_arm, linearize, torque_map
 from vlctrl.references.trajectories import (
     EIGHT_DEFAULT_F0,
     SinusoidTrajectory,
@@ -40,6 +39,7 @@ from vlctrl.references.trajectories import (
 )
 from vlctrl.scenario import paper
 from vlctrl.scenario.specs import ArmParams, Scenario
+from vlctrl.sim.linear import LinearArm, linearise_arm, linearize, torque_map
 
 __all__ = [
     "DriftResult",

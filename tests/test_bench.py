@@ -129,6 +129,15 @@ def test_a_diverging_run_is_a_row_and_the_others_run(
     assert records["hot"]["diverged"] is True and records["paper"]["status"] == "completed"
     table = (out / "results.md").read_text()
     assert "**diverged**" in table
+    # the results store beside results.json holds the same runs, a row each
+    from vlctrl.results.store import open_store
+
+    with open_store([out]) as store:
+        rows = store.rows(["bench.gain_set", "diverged", "max_abs_error_mm.x", "store.command"])
+    assert {row[0]: (row[1], row[2]) for row in rows} == {
+        name: (r["diverged"], r["max_abs_error_mm"]["x"]) for name, r in records.items()
+    }
+    assert rows[0][3].startswith("vlctrl bench")
 
 
 @pytest.mark.parametrize(

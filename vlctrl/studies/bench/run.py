@@ -19,6 +19,7 @@ import tomli_w
 from vlctrl.pipeline.runs import prepare, run_scenario
 from vlctrl.results.outputs import atomic_write_json, atomic_write_text
 from vlctrl.results.records import versions
+from vlctrl.results.store import STORE_FILE, write_store
 from vlctrl.studies.bench.matrix import ARMS, BenchMatrix, matrix_to_mapping
 from vlctrl.studies.bench.plan import BenchPlan, Cell, cell_scenario, not_applicable
 from vlctrl.studies.bench.report import render_results
@@ -197,6 +198,7 @@ def coriolis_study(matrix: BenchMatrix) -> dict[str, list[SpeedPoint]]:
 
 PRODUCTS = (
     "results.json",
+    STORE_FILE,
     "results.md",
     "matrix.toml",
     "coriolis.json",
@@ -207,6 +209,7 @@ PRODUCTS = (
 def _write(out: Path, state: BenchRun, command: str, *, final: bool = False) -> None:
     atomic_write_json(out / "results.json", state.records)
     if final:
+        write_store(state.records, out, extra={"store.command": command})
         write_bench_figures(out, state.records, state.plan.matrix.conditions)
         if state.coriolis:
             atomic_write_json(

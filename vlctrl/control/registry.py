@@ -34,6 +34,7 @@ __all__ = [
     "CONTROLLERS",
     "ControllerFactory",
     "check_controller",
+    "check_controller_name",
     "controller_factory",
     "controller_names",
     "make_controller",
@@ -164,6 +165,26 @@ def check_controller(name: object, where: str = "") -> str:
             controller_factory(name)
         except ConfigError as exc:
             raise ConfigError(f"{prefix}{exc}") from None
+        return name
+    raise ConfigError(
+        f"{prefix}unknown controller {name!r} (valid: {', '.join(names)}, or MODULE:NAME)"
+    )
+
+
+def check_controller_name(name: object, where: str = "") -> str:
+    """``name`` if it is a controller's name or a ``MODULE:NAME`` path, importing nothing.
+
+    For what vlctrl reads but must not act on (a log's scenario, `vlctrl inspect`):
+    a path is taken as written, its module never imported.
+
+    Raises:
+        ConfigError: prefixed by ``where``: not a string, or neither a known name nor a path.
+    """
+    prefix = f"{where} " if where else ""
+    if not isinstance(name, str):
+        raise ConfigError(f"{prefix}controller name must be a string, got {name!r}")
+    names = controller_names()
+    if name in names or is_controller_path(name):
         return name
     raise ConfigError(
         f"{prefix}unknown controller {name!r} (valid: {', '.join(names)}, or MODULE:NAME)"

@@ -435,6 +435,8 @@ _COLUMNS = ["t", "x", "y", "vx", "vy"]
 
 
 def _read_csv(path: Path) -> tuple[FloatArray, FloatArray, FloatArray | None]:
+    # The path may be any file (/etc/passwd, /proc/self/environ): an error names the file and
+    # the place in it, never what it holds.
     if path.is_dir():
         raise ConfigError(f"trajectory file {path} is a directory, not a CSV file")
     if not path.exists():
@@ -452,8 +454,7 @@ def _read_csv(path: Path) -> tuple[FloatArray, FloatArray, FloatArray | None]:
         content = payload.decode("utf-8-sig")  # a byte-order mark, as spreadsheets write, is fine
     except UnicodeDecodeError as exc:
         raise ConfigError(
-            f"trajectory file {path} is not UTF-8 text (byte 0x{payload[exc.start]:02x} at "
-            f"offset {exc.start})"
+            f"trajectory file {path} is not UTF-8 text (at byte offset {exc.start})"
         ) from None
     try:
         rows = [
@@ -475,8 +476,8 @@ def _read_csv(path: Path) -> tuple[FloatArray, FloatArray, FloatArray | None]:
             or (len(columns) == 5 and columns[3:] != ["vx", "vy"])
         ):
             raise ConfigError(
-                f"trajectory file {path}: columns must be t,x,y or t,x,y,vx,vy, got "
-                f"{','.join(columns)}"
+                f"trajectory file {path}: the header must be t,x,y or t,x,y,vx,vy "
+                f"(its first line has {len(columns)} fields that are not)"
             ) from None
     else:
         if len(header) not in (3, 5):
@@ -492,12 +493,13 @@ def _read_csv(path: Path) -> tuple[FloatArray, FloatArray, FloatArray | None]:
                 f"trajectory file {path}, data row {i + 1}: expected "
                 f"{len(columns)} values, got {len(row)}"
             )
-        try:
-            values[i] = [float(c) for c in row]
-        except ValueError:
-            raise ConfigError(
-                f"trajectory file {path}, data row {i + 1}: not a number in {','.join(row)}"
-            ) from None
+        for j, cell in enumerate(row):
+            try:
+                values[i, j] = float(cell)
+            except ValueError:
+                raise ConfigError(
+                    f"trajectory file {path}, data row {i + 1}, column {columns[j]}: not a number"
+                ) from None
     if len(values) < 4:
         raise ConfigError(f"trajectory file {path} needs at least 4 rows, has {len(values)}")
     if not np.all(np.isfinite(values)):

@@ -23,7 +23,7 @@ from mcap.records import Attachment, Channel, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from numpy.typing import NDArray
 
-from vlctrl.control.registry import check_controller, controller_names
+from vlctrl.control.registry import check_controller_name, controller_names
 from vlctrl.errors import ConfigError, LogReadError
 from vlctrl.references.trajectories import SPEED_PARAMETERS, trajectory_names
 from vlctrl.results.metrics import CHUNK_STEPS, MetricsAccumulator
@@ -46,9 +46,10 @@ FloatArray = NDArray[np.float64]
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 
 # A log's scenario reads back checked against vlctrl's registries, as a run's
-# (`vlctrl.pipeline.scenarios.REGISTRIES`, which this stage does not import).
+# (`vlctrl.pipeline.scenarios.REGISTRIES`, which this stage does not import), except that a
+# controller's MODULE:NAME is taken as written: reading a log someone sent never runs its code.
 _REGISTRIES = Registries(
-    check_controller=check_controller,
+    check_controller=check_controller_name,
     controller_names=controller_names,
     trajectory_names=trajectory_names,
     speed_parameters=SPEED_PARAMETERS,

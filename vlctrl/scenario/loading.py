@@ -613,8 +613,13 @@ def condition_overrides(settings: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _overrides(settings: Mapping[str, Any]) -> dict[str, Any]:
-    """The nested scenario mapping the settings say (what they override of a file's)."""
+def _overrides(settings: Mapping[str, Any], trajectory_names: Sequence[str]) -> dict[str, Any]:
+    """The nested scenario mapping the settings say (what they override of a file's).
+
+    A trajectory setting that is a registered name is that trajectory, even where a file
+    of the same name sits in the working directory; any other name ending in ``.csv``, or
+    naming a file, is a CSV path.
+    """
     arm: dict[str, Any] = {}
     if settings.get("links") is not None:
         arm["links"] = settings["links"]
@@ -626,7 +631,7 @@ def _overrides(settings: Mapping[str, Any]) -> dict[str, Any]:
     trajectory: dict[str, Any] = {}
     name = settings.get("trajectory")
     if name is not None:
-        if name.lower().endswith(".csv") or Path(name).is_file():
+        if name not in trajectory_names and (name.lower().endswith(".csv") or Path(name).is_file()):
             if not Path(name).exists():  # said as the user wrote it
                 raise ConfigError(f"trajectory file {name} does not exist")
             # Stored absolute, so the run's scenario.toml reruns from any directory.
@@ -752,7 +757,7 @@ def scenario_from_settings(
         base = merge_mappings({}, base)
     else:
         base = load_scenario_file(file) if file else {}
-    overrides = _overrides(settings)
+    overrides = _overrides(settings, registries.trajectory_names())
     _fill_gains_from_their_set(base, overrides, registries)
     # links without lengths repeats a single file length rather than clashing with a list.
     if "links" in overrides.get("arm", {}) and "lengths" not in overrides.get("arm", {}):

@@ -1,0 +1,112 @@
+"""What a file someone hands you can make vlctrl do: read it, never run its code or echo it."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vlctrl.errors import ConfigError
+from vlctrl.references.trajectories import make_trajectory
+
+START = np.array([0.0, 0.1])
+
+# A controller module that leaves a mark when it is imported: its code ran.
+MARKING_MODULE = textwrap.dedent(
+    """
+    import os
+    import pathlib
+
+    import numpy as np
+
+    from vlctrl.control.base import Controller
+
+    pathlib.Path(os.environ["VLCTRL_TEST_MARK"]).write_text("imported")
+
+
+    class Zero(Controller):
+        def __init__(self, context):
+            self.links = context.arm.links
+
+        def reset(self, q, qd):
+            pass
+
+        def torques(self, t, q, qd):
+            return np.zeros_like(q)
+    """
+)
+
+
+def _vlctrl(*argv: str, cwd: Path, mark: Path) -> subprocess.CompletedProcess[str]:
+    env = {**os.environ, "PYTHONPATH": str(cwd), "VLCTRL_TEST_MARK": str(mark)}
+    return subprocess.run(
+        [sys.executable, "-m", "vlctrl", *argv],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        env=env,
+        timeout=600,
+        check=False,
+    )
+
+
+def test_inspecting_a_log_never_imports_the_controller_it_names(tmp_path: Path) -> None:
+    (tmp_path / "marking_controller.py").write_text(MARKING_MODULE)
+    mark = tmp_path / "mark"
+    made = _vlctrl(
+        "run", "--controller", "marking_controller:Zero", "--duration", "0.05",
+        "--window", "0.01", "--no-figures", "--out", "r", cwd=tmp_path, mark=mark,
+    )  # fmt: skip
+    assert made.returncode == 0, made.stderr
+    assert mark.exists()  # named on the command line: the user asked for it
+    mark.unlink()
+    looked = _vlctrl("inspect", "r/run.mcap", cwd=tmp_path, mark=mark)
+    assert looked.returncode == 0, looked.stderr
+    assert "marking_controller:Zero" in looked.stdout  # the scenario is read and shown
+    assert not mark.exists()
+
+
+@pytest.mark.parametrize(
+    ("content", "where"),
+    [
+        ("root:x:0:0:SECRET-6d1f:/root:/bin/bash\n", "header"),
+        ("t,x,y\n0,0,0\n1,SECRET-6d1f,0\n2,0,0\n3,0,0\n", "data row 2, column x"),
+        ("t,x,y,vx\n0,0,0,SECRET-6d1f\n", "header"),
+    ],
+)
+def test_a_trajectory_file_error_names_the_place_never_the_contents(
+    tmp_path: Path, content: str, where: str
+) -> None:
+    path = tmp_path / "passwd"
+    path.write_text(content)
+    with pytest.raises(ConfigError) as refused:
+        make_trajectory("csv", {"path": str(path)}, START)
+    message = str(refused.value)
+    assert str(path) in message and where in message
+    assert "SECRET-6d1f" not in message and "root" not in message.replace(str(path), "")
+
+
+def test_a_binary_trajectory_file_is_refused_without_its_bytes(tmp_path: Path) -> None:
+    path = tmp_path / "shadow"
+    path.write_bytes(b"t,x,y\n\xfe\xed\n")
+    with pytest.raises(ConfigError, match=r"not UTF-8 text \(at byte offset 6\)") as refused:
+        make_trajectory("csv", {"path": str(path)}, START)
+    assert "0xfe" not in str(refused.value)
+
+
+def test_a_file_named_like_a_built_in_trajectory_does_not_replace_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import vlctrl
+
+    (tmp_path / "circle").write_text("t,x,y\n0,0,0.1\n1,0,0.1\n2,0,0.1\n3,0,0.1\n")
+    monkeypatch.chdir(tmp_path)
+    scenario = vlctrl.load_scenario(trajectory="circle")
+    assert scenario.trajectory.name == "circle" and "path" not in scenario.trajectory.params
+    named = vlctrl.load_scenario(trajectory="./circle")  # a path is still a path
+    assert named.trajectory.name == "csv"

@@ -286,7 +286,7 @@ def test_run_refuses_what_is_not_a_controller() -> None:
         (argparse.Namespace, "is not a vlctrl.Controller subclass"),
         (vlctrl.Controller, "does not implement reset, torques"),
         ("nomodule:Thing", "cannot import module 'nomodule'"),
-        ("math:tau", "is neither a Controller subclass nor callable"),
+        ("math:tau", "a float is neither a vlctrl.Controller subclass nor a function marked"),
     ):
         with pytest.raises(ConfigError) as error:
             vlctrl.run(scenario, controller=choice)  # type: ignore[arg-type]

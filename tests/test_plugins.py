@@ -57,14 +57,13 @@ def test_a_controller_in_a_file_outside_the_repository_runs_from_the_command_lin
     assert record["status"] == "completed"
     # measured RMS y 0.0618 mm over [0.05, 0.2] s (the start-up transient is in the window)
     assert 0.02 < record["rms_error_mm"]["y"] < 0.2
+    rerun_argv = ["run", str(tmp_path / "a" / "scenario.toml"), "--no-figures", "--no-log"]
+    # the run's scenario.toml names the module: a file, so it is imported only when asked
+    refused = vlctrl_subprocess(*rerun_argv, "--out", str(tmp_path / "b"), pythonpath=[elsewhere])
+    assert refused.returncode == 2 and "--allow-imports" in refused.stderr
+    assert len(refused.stderr.strip().splitlines()) == 1 and not (tmp_path / "b").exists()
     rerun = vlctrl_subprocess(
-        "run",
-        str(tmp_path / "a" / "scenario.toml"),
-        "--no-figures",
-        "--no-log",
-        "--out",
-        str(tmp_path / "b"),
-        pythonpath=[elsewhere],
+        *rerun_argv, "--allow-imports", "--out", str(tmp_path / "b"), pythonpath=[elsewhere]
     )
     assert rerun.returncode == 0, rerun.stderr
     again = json.loads((tmp_path / "b" / "metrics.json").read_text())
@@ -84,9 +83,14 @@ def test_a_scenario_file_names_an_outside_controller(
     scenario = tmp_path / "mine.toml"
     scenario.write_text(f'[controller]\nname = "{PATH}"\ngains = "tuned"\n')
     code, _, err = run_cli(capsys, "run", str(scenario), *SHORT, "--out", str(tmp_path / "r"))
+    assert code == 2 and "vlctrl imports a module that a file names only when asked" in err
+    argv = ["run", str(scenario), "--allow-imports", *SHORT, "--out", str(tmp_path / "r")]
+    code, _, err = run_cli(capsys, *argv)
     assert code == 0, err
     assert json.loads((tmp_path / "r" / "metrics.json").read_text())["controller"] == PATH
-    assert vlctrl.load_scenario(scenario).controller.name == PATH
+    with pytest.raises(ConfigError, match="allow_imports=True"):
+        vlctrl.load_scenario(scenario)
+    assert vlctrl.load_scenario(scenario, allow_imports=True).controller.name == PATH
 
 
 @pytest.mark.parametrize(
@@ -95,8 +99,10 @@ def test_a_scenario_file_names_an_outside_controller(
         ("nomodule:Thing", "cannot import module 'nomodule': No module named 'nomodule'"),
         ("my_controller:Nothing", "module 'my_controller' has no attribute 'Nothing'"),
         ("my_controller:FloatArray", "is not a vlctrl.Controller subclass"),
-        ("my_controller:tip_and_jacobian", "must take one argument, the ControllerContext"),
-        ("os:sep", "is neither a Controller subclass nor callable"),
+        ("my_controller:tip_and_jacobian", "a function is neither a vlctrl.Controller subclass"),
+        ("os:sep", "a str is neither a vlctrl.Controller subclass nor a function marked"),
+        ("builtins:print", "is neither a vlctrl.Controller subclass nor a function marked"),
+        ("os:system", "is neither a vlctrl.Controller subclass nor a function marked"),
         ("my_controller:", "is not of the form MODULE:NAME"),
     ],
 )
@@ -109,7 +115,9 @@ def test_a_bad_module_name_is_one_line(
 
 
 def test_a_factory_that_returns_no_controller_fails_in_one_line(tmp_path: Path) -> None:
-    (tmp_path / "badfactory.py").write_text("def make(context):\n    return 'a controller'\n")
+    (tmp_path / "badfactory.py").write_text(
+        "import vlctrl\n\n\n@vlctrl.makes_controller\ndef make(context):\n    return 'a controller'\n"
+    )
     done = vlctrl_subprocess(
         "run", "--controller", "badfactory:make", *SHORT, "--out", str(tmp_path / "r"),
         pythonpath=[tmp_path],
@@ -131,6 +139,9 @@ def test_bench_runs_an_outside_controller_beside_the_built_in_ones(
     )
     out = tmp_path / "b"
     code, _, err = run_cli(capsys, "bench", "--config", str(config), "--out", str(out))
+    assert code == 2 and "--allow-imports" in err and not out.exists()  # a file's code: asked?
+    argv = ["bench", "--config", str(config), "--allow-imports", "--out", str(out)]
+    code, _, err = run_cli(capsys, *argv)
     assert code == 0, err
     records = json.loads((out / "results.json").read_text())
     ran = {(r["controller"], r["bench"]["arm"], r["bench"]["gain_set"]) for r in records}
@@ -143,10 +154,9 @@ def test_bench_runs_an_outside_controller_beside_the_built_in_ones(
     table = (out / "results.md").read_text()
     assert f"| {PATH} | paper | n/a" in table  # its gain space says Table III is not its
     assert f"| {PATH} | tuned (Kp = 100000 N/m, Kd = 30 N s/m) |" in table
-    # --controller adds one to the matrix, and matrix.toml reruns it
-    code, _, err = run_cli(
-        capsys, "bench", "--config", str(out / "matrix.toml"), "--out", str(tmp_path / "c")
-    )
+    # --controller adds one to the matrix, and matrix.toml reruns it (its module: asked for)
+    rerun = ["bench", "--config", str(out / "matrix.toml"), "--allow-imports"]
+    code, _, err = run_cli(capsys, *rerun, "--out", str(tmp_path / "c"))
     assert code == 0, err
     assert len(json.loads((tmp_path / "c" / "results.json").read_text())) == len(records)
     plain = tmp_path / "plain.toml"

@@ -36,6 +36,7 @@ _EXPORTS = {
     "linearize": "vlctrl.sim.linear",
     "load_scenario": "vlctrl.api",
     "make_controller": "vlctrl.api",
+    "makes_controller": "vlctrl.control.plugins",
     "reduce_chain": "vlctrl.controller",
     "register_controller": "vlctrl.control.registry",
     "run": "vlctrl.api",
@@ -60,6 +61,7 @@ __all__ = [
     "linearize",
     "load_scenario",
     "make_controller",
+    "makes_controller",
     "reduce_chain",
     "register_controller",
     "run",
@@ -75,6 +77,7 @@ if TYPE_CHECKING:
         run,
     )
     from vlctrl.control.base import Controller, ControllerContext
+    from vlctrl.control.plugins import makes_controller
     from vlctrl.control.registry import register_controller
     from vlctrl.controller import VirtualArm, reduce_chain
     from vlctrl.errors import VlctrlError

@@ -59,7 +59,9 @@ ScenarioSource = Scenario | str | Path | Mapping[str, Any]
 # Scenarios
 
 
-def load_scenario(source: ScenarioSource | None = None, **overrides: Any) -> Scenario:
+def load_scenario(
+    source: ScenarioSource | None = None, *, allow_imports: bool = False, **overrides: Any
+) -> Scenario:
     """A validated scenario from a TOML file, a mapping or a `Scenario`, with overrides.
 
     Overrides are ``vlctrl run``'s scenario flags by name: the same settings
@@ -80,10 +82,16 @@ def load_scenario(source: ScenarioSource | None = None, **overrides: Any) -> Sce
             (``payload``, ``noise_q``, ``noise_qd``, ``seed``, ``torque_limit``,
             ``delay``, ``friction``, ``push``, ``push_window``, ``speed``),
             ``duration``, ``dt``, ``substeps``, ``integrator``, ``window``, ``name``.
+        allow_imports: Import the controller module (``MODULE:NAME``) that a scenario
+            *file* names (``--allow-imports``); without it such a file is refused,
+            unimported. A mapping or a `Scenario` is your own code, and a
+            ``controller=`` keyword your own choice: both are imported as they are.
 
     Raises:
         ConfigError: one line naming the bad key or value, as the CLI says it.
     """
+    if not isinstance(allow_imports, bool):
+        raise ConfigError(f"allow_imports must be True or False, got {allow_imports!r}")
     settings = check_settings(overrides)
     base: Mapping[str, Any] | None = None
     file: str | None = None
@@ -98,7 +106,10 @@ def load_scenario(source: ScenarioSource | None = None, **overrides: Any) -> Sce
         raise ConfigError(
             f"a scenario source is a TOML path, a mapping or a Scenario, got {source!r}"
         )
-    return scenario_from_settings(settings, file=file, base=base, source=where)
+    trusted = allow_imports or file is None  # a mapping or a Scenario: the caller's own code
+    return scenario_from_settings(
+        settings, file=file, base=base, source=where, allow_imports=trusted
+    )
 
 
 def _as_mapping(scenario: Scenario) -> dict[str, Any]:
@@ -140,8 +151,8 @@ def _controller_choice(
     if controller is None:
         return scenario, None
     built: Controller | ControllerFactory | None = None
-    if isinstance(controller, str):
-        name = check_controller(controller, "controller:")
+    if isinstance(controller, str):  # named by the caller: imported if it is a path
+        name = check_controller(controller, "controller:", imports_allowed=True)
     else:
         name = object_path(controller)
         if isinstance(controller, Controller):
@@ -156,7 +167,7 @@ def _controller_choice(
         gains.name == "tuned" or (gains.name == "paper" and not paper_gains_apply(name))
     ):
         gains = named_gains(default_gain_set(name) if gains.name == "paper" else "tuned", name)
-    spec = replace(scenario.controller, name=name, gains=gains)
+    spec = replace(scenario.controller, name=name, gains=gains, imports_allowed=True)
     return replace(scenario, controller=spec), built
 
 

@@ -12,7 +12,11 @@ from pathlib import Path
 from typing import Any
 
 from vlctrl.cli import COMMANDS
-from vlctrl.cli.scenario_args import add_condition_arguments, condition_overrides
+from vlctrl.cli.scenario_args import (
+    add_allow_imports_argument,
+    add_condition_arguments,
+    condition_overrides,
+)
 from vlctrl.errors import ConfigError
 from vlctrl.results.outputs import claim_output_dir
 from vlctrl.studies.bench import (
@@ -68,6 +72,7 @@ def register(subparsers: Any) -> None:
         help="add a controller to the matrix's (repeatable): a registered name, or MODULE:NAME "
         "for a Controller subclass or factory outside vlctrl",
     )
+    add_allow_imports_argument(parser)
     parser.add_argument("--duration", type=float, metavar="S", help="run length in s")
     parser.add_argument(
         "--window", type=float, nargs="+", metavar="S", help="metric window START [END] in s"
@@ -119,6 +124,8 @@ def _command(args: argparse.Namespace) -> str:
         words += ["--config", str(args.config)]
     for controller in args.controller:
         words += ["--controller", controller]
+    if args.allow_imports:
+        words.append("--allow-imports")
     if args.duration is not None:
         words += ["--duration", f"{args.duration:g}"]
     if args.window is not None:
@@ -152,7 +159,10 @@ def _command(args: argparse.Namespace) -> str:
 def handle(args: argparse.Namespace) -> int:
     """Validate the matrix, then run it."""
     base = quick_matrix() if args.quick else full_matrix()
-    matrix = load_matrix(args.config, base) if args.config is not None else base
+    if args.config is not None:
+        matrix = load_matrix(args.config, base, imports_allowed=args.allow_imports)
+    else:
+        matrix = base
     overrides: dict[str, Any] = {}
     if args.controller:
         added = [c for c in args.controller if c not in matrix.controllers]
@@ -161,8 +171,8 @@ def handle(args: argparse.Namespace) -> int:
         overrides["duration"] = args.duration
     if args.window is not None:
         overrides["window"] = args.window
-    if overrides:
-        matrix = matrix_from_mapping(overrides, matrix, source="command line")
+    if overrides:  # the command line's controllers are the user's own: imported if paths
+        matrix = matrix_from_mapping(overrides, matrix, source="command line", imports_allowed=True)
     conditions = condition_overrides(args)
     if conditions:
         matrix = with_command_line_condition(matrix, conditions)

@@ -19,7 +19,11 @@ from typing import TYPE_CHECKING, Any
 
 from vlctrl import interrupts
 from vlctrl.cli import COMMANDS
-from vlctrl.cli.scenario_args import add_scenario_arguments, scenario_from_args
+from vlctrl.cli.scenario_args import (
+    add_allow_imports_argument,
+    add_scenario_arguments,
+    scenario_from_args,
+)
 from vlctrl.errors import ConfigError, VlctrlError
 from vlctrl.results.mcap import DEFAULT_LOG_RATE_HZ, log_stride
 from vlctrl.results.metrics import Metrics
@@ -47,6 +51,7 @@ def register(subparsers: Any) -> None:
         "animation.gif.",
     )
     add_scenario_arguments(parser)
+    add_allow_imports_argument(parser)
     parser.add_argument(
         "--out", type=Path, metavar="DIR", help="output directory (default runs/NAME)"
     )

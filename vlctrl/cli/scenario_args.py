@@ -163,6 +163,17 @@ def add_condition_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+ALLOW_IMPORTS_HELP = (
+    "import the controller module (MODULE:NAME) that a scenario or bench file names: files "
+    "run no code without it (a module given with --controller is imported anyway)"
+)
+
+
+def add_allow_imports_argument(parser: argparse.ArgumentParser) -> None:
+    """``--allow-imports``: the user's opt-in to the code a file names."""
+    parser.add_argument("--allow-imports", action="store_true", help=ALLOW_IMPORTS_HELP)
+
+
 def scenario_settings(args: argparse.Namespace) -> dict[str, Any]:
     """The scenario settings the flags give (`vlctrl.scenario.loading.SETTINGS`), as parsed.
 
@@ -190,5 +201,9 @@ def scenario_from_args(
     the file's, ``source`` its name in errors.
     """
     return scenario_from_settings(
-        scenario_settings(args), file=args.scenario, base=base, source=source
+        scenario_settings(args),
+        file=args.scenario,
+        base=base,
+        source=source,
+        allow_imports=bool(getattr(args, "allow_imports", False)),
     )

@@ -44,7 +44,7 @@ def register(subparsers: Any) -> None:
 
 def handle(args: argparse.Namespace) -> int:
     """Tune and report."""
-    check_controller(args.controller)  # a name or MODULE:NAME
+    check_controller(args.controller, imports_allowed=True)  # a name or MODULE:NAME, the user's
     if not args.torque_limit > 0:
         raise ConfigError(f"--torque-limit must be positive, got {args.torque_limit}")
     rule = TuningRule(torque_limit_nm=args.torque_limit)

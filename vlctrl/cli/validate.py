@@ -18,7 +18,11 @@ from vlctrl.bondgraph_ref import (
 )
 from vlctrl.cli import COMMANDS
 from vlctrl.cli.run import default_out_dir
-from vlctrl.cli.scenario_args import add_scenario_arguments, scenario_from_args
+from vlctrl.cli.scenario_args import (
+    add_allow_imports_argument,
+    add_scenario_arguments,
+    scenario_from_args,
+)
 from vlctrl.errors import ConfigError, VlctrlError
 from vlctrl.results.outputs import atomic_write_json, claim_output_dir, json_safe
 from vlctrl.scenario.loading import load_scenario_file
@@ -43,6 +47,7 @@ def register(subparsers: Any) -> None:
         f"Default duration {DEFAULT_DURATION_S:g} s; --controller none for free motion.",
     )
     add_scenario_arguments(parser)
+    add_allow_imports_argument(parser)
     for action in parser._actions:  # the shared flag's help states `vlctrl run`'s default
         if "--duration" in action.option_strings:
             action.help = (

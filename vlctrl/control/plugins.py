@@ -6,7 +6,14 @@ A controller need not live in vlctrl. Wherever a controller name is taken
 
 - a `vlctrl.control.base.Controller` subclass, built as ``NAME(context)``
   with the run's `vlctrl.control.base.ControllerContext`;
-- or any callable taking that context and returning a ``Controller``.
+- or a function taking that context and returning a ``Controller``, marked as
+  such with `makes_controller` (any other object a path names is refused by
+  name, and never called: ``builtins:print`` is not a controller).
+
+A path is imported only when the user asks for it: named on the command line
+(``--controller``) or from Python, or, for a path that a file names (a scenario
+or bench file), with ``--allow-imports`` (``allow_imports=True``). A log's
+scenario is read without importing anything (`vlctrl inspect`).
 
 Installed packages plug in by name through the entry-point group
 `ENTRY_POINT_GROUP` (``[project.entry-points."vlctrl.controllers"]`` in their
@@ -40,18 +47,34 @@ from vlctrl.scenario.specs import Gains
 
 __all__ = [
     "ENTRY_POINT_GROUP",
+    "FACTORY_MARK",
     "ControllerFactory",
     "as_factory",
     "declare_gains",
     "entry_point_controllers",
     "is_controller_path",
     "load_controller_path",
+    "makes_controller",
     "object_path",
 ]
 
 ENTRY_POINT_GROUP = "vlctrl.controllers"
 
 ControllerFactory = Callable[[ControllerContext], Controller]
+
+FACTORY_MARK = "__vlctrl_makes_controller__"
+
+F = typing.TypeVar("F", bound=Callable[..., Any])
+
+
+def makes_controller(factory: F) -> F:
+    """Mark a function as a controller factory, so that ``--controller MODULE:NAME`` may call it.
+
+    ``@vlctrl.makes_controller`` above ``def my_factory(context) -> Controller``.
+    A class needs no mark: a `Controller` subclass is one by its type.
+    """
+    setattr(factory, FACTORY_MARK, True)
+    return factory
 
 
 def is_controller_path(name: str) -> bool:
@@ -146,6 +169,12 @@ def load_controller_path(path: str) -> ControllerFactory:
         if not module or not attribute:
             raise ConfigError(f"controller {path!r} is not of the form MODULE:NAME")
         target = load_object(path)
+        kind = typing.get_origin(target) or target  # NDArray[...], list[int]: their class
+        if not inspect.isclass(kind) and not getattr(target, FACTORY_MARK, False):
+            raise ConfigError(
+                f"controller {path}: a {type(target).__name__} is neither a vlctrl.Controller "
+                "subclass nor a function marked @vlctrl.makes_controller (not called)"
+            )
         factory = as_factory(target, f"controller {path}")
         declare_gains(path, target)
         _LOADED[path] = factory

@@ -40,6 +40,7 @@ __all__ = [
     "make_controller",
     "outside_controllers",
     "plugin_names",
+    "refused_import",
     "register_controller",
 ]
 
@@ -137,10 +138,19 @@ def register_controller(name: str, factory: ControllerFactory | str, summary: st
     CONTROLLERS.add(name, as_factory(factory, f"controller {name}"), summary)
 
 
-def controller_factory(name: str) -> ControllerFactory:
-    """The factory of a registered name or of a ``MODULE:NAME`` path; ConfigError if neither."""
+def controller_factory(name: str, *, imports_allowed: bool = False) -> ControllerFactory:
+    """The factory of a registered name or of a ``MODULE:NAME`` path; ConfigError if neither.
+
+    Args:
+        name: A registered name (built-in, installed plug-in, `register_controller`), or a path.
+        imports_allowed: Whether a path's module may be imported: the user named it
+            (``--controller``, a keyword), or opted in to what a file names
+            (``--allow-imports``). Without it a path is refused, unimported.
+    """
     _discover()
     if name not in CONTROLLERS and is_controller_path(name):
+        if not imports_allowed:
+            raise ConfigError(refused_import(name))
         return load_controller_path(name)
     factory = CONTROLLERS.get(name)  # ConfigError listing the names for an unknown one
     if name not in BUILT_IN_NAMES:
@@ -148,11 +158,28 @@ def controller_factory(name: str) -> ControllerFactory:
     return factory
 
 
-def check_controller(name: object, where: str = "") -> str:
+def refused_import(path: str) -> str:
+    """Why a ``MODULE:NAME`` that a file names is not imported, and how to ask for it."""
+    module = path.partition(":")[0]
+    return (
+        f"controller {path!r} is code (module {module!r}); vlctrl imports a module that a file "
+        "names only when asked: give --allow-imports (allow_imports=True from Python), or name "
+        f"it yourself with --controller {path}"
+    )
+
+
+def check_controller(name: object, where: str = "", *, imports_allowed: bool = False) -> str:
     """``name`` if it names a controller (a ``MODULE:NAME`` path is imported to be sure).
 
+    Args:
+        name: The name to check.
+        where: What the name came from, prefixed to an error.
+        imports_allowed: Whether a path may be imported (`controller_factory`); without
+            it a path is refused before anything is imported.
+
     Raises:
-        ConfigError: prefixed by ``where``: not a string, unknown, or not importable.
+        ConfigError: prefixed by ``where``: not a string, unknown, not importable, or a
+            path that may not be imported.
     """
     prefix = f"{where} " if where else ""
     if not isinstance(name, str):
@@ -162,7 +189,7 @@ def check_controller(name: object, where: str = "") -> str:
         return name
     if name in names or is_controller_path(name):  # imported, so that its gains are declared
         try:
-            controller_factory(name)
+            controller_factory(name, imports_allowed=imports_allowed)
         except ConfigError as exc:
             raise ConfigError(f"{prefix}{exc}") from None
         return name
@@ -171,11 +198,12 @@ def check_controller(name: object, where: str = "") -> str:
     )
 
 
-def check_controller_name(name: object, where: str = "") -> str:
+def check_controller_name(name: object, where: str = "", *, imports_allowed: bool = False) -> str:
     """``name`` if it is a controller's name or a ``MODULE:NAME`` path, importing nothing.
 
     For what vlctrl reads but must not act on (a log's scenario, `vlctrl inspect`):
-    a path is taken as written, its module never imported.
+    a path is taken as written, its module never imported, whatever ``imports_allowed``
+    says (it is taken only to fit `vlctrl.scenario.loading.Registries`).
 
     Raises:
         ConfigError: prefixed by ``where``: not a string, or neither a known name nor a path.
@@ -191,20 +219,25 @@ def check_controller_name(name: object, where: str = "") -> str:
     )
 
 
-def outside_controllers(names: object, where: str = "") -> tuple[str, ...]:
+def outside_controllers(
+    names: object, where: str = "", *, imports_allowed: bool = False
+) -> tuple[str, ...]:
     """The ``MODULE:NAME`` entries of a list of controller names, each checked to import.
 
     Anything that is not a list of strings is left for the caller to refuse.
+    Without ``imports_allowed`` a path is refused, unimported (`controller_factory`).
     """
     if not isinstance(names, list | tuple):
         return ()
     paths = [n for n in names if isinstance(n, str) and is_controller_path(n)]
-    return tuple(check_controller(path, f"{where}:" if where else "") for path in paths)
+    prefix = f"{where}:" if where else ""
+    return tuple(check_controller(p, prefix, imports_allowed=imports_allowed) for p in paths)
 
 
 def make_controller(context: ControllerContext) -> Controller:
     """A fresh controller for ``context``; ConfigError for an unknown name or a bad factory."""
-    controller = controller_factory(context.spec.name)(context)
+    spec = context.spec
+    controller = controller_factory(spec.name, imports_allowed=spec.imports_allowed)(context)
     if not isinstance(controller, Controller):
         raise ConfigError(
             f"controller {context.spec.name}: its factory returned "

@@ -31,18 +31,22 @@ REGISTRIES = Registries(
 )
 
 
-def scenario_from_mapping(data: Mapping[str, Any], *, source: str = "scenario") -> Scenario:
+def scenario_from_mapping(
+    data: Mapping[str, Any], *, source: str = "scenario", imports_allowed: bool = False
+) -> Scenario:
     """Build and validate a `Scenario` from a nested mapping (`loading.build_scenario`).
 
     Args:
         data: Sections ``arm``, ``trajectory``, ``controller``, ``sim``,
             ``conditions`` (each optional) and ``name``, as a scenario file has them.
         source: Where the mapping came from, used in error messages.
+        imports_allowed: Whether the controller may be a ``MODULE:NAME`` to import
+            (`vlctrl.control.plugins`: only where the user asked for it).
 
     Raises:
         ConfigError: naming where the offending key is, and its value.
     """
-    return loading.build_scenario(data, REGISTRIES, source=source)
+    return loading.build_scenario(data, REGISTRIES, source=source, imports_allowed=imports_allowed)
 
 
 def scenario_from_settings(
@@ -51,10 +55,13 @@ def scenario_from_settings(
     file: str | Path | None = None,
     base: Mapping[str, Any] | None = None,
     source: str | None = None,
+    allow_imports: bool = False,
 ) -> Scenario:
     """The scenario a file (or a base mapping) and settings describe together.
 
     See `vlctrl.scenario.loading.scenario_from_settings`: settings by the
     flags' names, as the flags' parser gives them or `check_settings` makes them.
     """
-    return loading.scenario_from_settings(settings, REGISTRIES, file=file, base=base, source=source)
+    return loading.scenario_from_settings(
+        settings, REGISTRIES, file=file, base=base, source=source, allow_imports=allow_imports
+    )

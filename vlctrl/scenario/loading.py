@@ -76,15 +76,16 @@ class Registries:
     """What a scenario's names are checked against, given by a caller above the registries.
 
     Attributes:
-        check_controller: ``(name, where) -> name``: the name if it names a
-            controller (a ``MODULE:NAME`` path imported, so that what it declares
-            of its gains is known), else a ConfigError prefixed by ``where``.
+        check_controller: ``(name, where, *, imports_allowed) -> name``: the name if
+            it names a controller (a ``MODULE:NAME`` path imported, if it may be, so
+            that what it declares of its gains is known), else a ConfigError
+            prefixed by ``where``.
         controller_names: Every registered controller name.
         trajectory_names: Every registered trajectory name.
         speed_parameters: The parameters a base angular rate sets, per trajectory.
     """
 
-    check_controller: Callable[[object, str], str]
+    check_controller: Callable[..., str]
     controller_names: Callable[[], tuple[str, ...]]
     trajectory_names: Callable[[], tuple[str, ...]]
     speed_parameters: Mapping[str, tuple[str, ...]]
@@ -174,7 +175,11 @@ _SECTIONS = {"arm", "trajectory", "controller", "sim", "name", "conditions"}
 
 
 def build_scenario(
-    data: Mapping[str, Any], registries: Registries, *, source: str = "scenario"
+    data: Mapping[str, Any],
+    registries: Registries,
+    *,
+    source: str = "scenario",
+    imports_allowed: bool = False,
 ) -> Scenario:
     """Build and validate a `Scenario` from a nested mapping.
 
@@ -184,6 +189,8 @@ def build_scenario(
             ``lengths``/``masses`` value repeats it for every link.
         registries: The controllers and trajectories the names are checked against.
         source: Where the mapping came from, used in error messages.
+        imports_allowed: Whether a controller's ``MODULE:NAME`` may be imported
+            (`vlctrl.control.plugins`); without it such a name is refused.
 
     Raises:
         ConfigError: naming where the offending key is, and its value.
@@ -196,8 +203,9 @@ def build_scenario(
         _section(data, "trajectory", source), f"{source}: [trajectory]", registries
     )
     controller = _controller_from(
-        _section(data, "controller", source), f"{source}: [controller]", registries
-    )
+        _section(data, "controller", source), f"{source}: [controller]", registries,
+        imports_allowed,
+    )  # fmt: skip
     sim = _sim_from(_section(data, "sim", source), f"{source}: [sim]")
     conditions = _conditions_from(_section(data, "conditions", source), f"{source}: [conditions]")
     _check_speed(trajectory, conditions, f"{source}: [conditions]", registries)
@@ -218,6 +226,7 @@ def scenario_to_mapping(scenario: Scenario) -> dict[str, Any]:
     """The inverse of `build_scenario`: plain values only, TOML-writable."""
     out = asdict(scenario)
     out["controller"]["options"] = dict(scenario.controller.options)
+    del out["controller"]["imports_allowed"]  # the user's say, never a file's
     out["trajectory"]["params"] = dict(scenario.trajectory.params)
     for key in ("lengths", "masses", "initial_angles"):
         out["arm"][key] = list(out["arm"][key])
@@ -325,9 +334,13 @@ def _set_name(kp: float, ki: float, controller: str) -> str:
     return "custom"
 
 
-def _controller_from(data: Mapping[str, Any], where: str, registries: Registries) -> ControllerSpec:
+def _controller_from(
+    data: Mapping[str, Any], where: str, registries: Registries, imports_allowed: bool
+) -> ControllerSpec:
     _check_keys(data, {"name", "gains", "reduction", "split", "options", "pi"}, where)
-    name = registries.check_controller(data.get("name", "virtual-link"), where)  # or MODULE:NAME
+    name = registries.check_controller(  # or MODULE:NAME
+        data.get("name", "virtual-link"), where, imports_allowed=imports_allowed
+    )
     gains = _gains_from(data.get("gains", default_gain_set(name)), name, where)
     return _built(
         lambda: ControllerSpec(
@@ -337,6 +350,7 @@ def _controller_from(data: Mapping[str, Any], where: str, registries: Registries
             split=data.get("split"),
             options=data.get("options", {}),
             pi=data.get("pi", "tustin"),
+            imports_allowed=imports_allowed,
         ),
         where,
     )
@@ -739,6 +753,7 @@ def scenario_from_settings(
     file: str | Path | None = None,
     base: Mapping[str, Any] | None = None,
     source: str | None = None,
+    allow_imports: bool = False,
 ) -> Scenario:
     """The validated scenario a file (or a base mapping) and settings describe together.
 
@@ -752,6 +767,9 @@ def scenario_from_settings(
             (the Python API's `vlctrl.load_scenario` of a mapping or a `Scenario`).
         source: Where the scenario came from, in errors (default: the file, or
             ``command line``).
+        allow_imports: Whether a controller's ``MODULE:NAME`` that the file (or the
+            base) names may be imported. One that the settings name may always be:
+            the user named it.
     """
     if base is not None:
         base = merge_mappings({}, base)
@@ -772,4 +790,5 @@ def scenario_from_settings(
     if "name" not in merged:
         merged["name"] = _default_name(merged)
     source = source or (str(file) if file else "command line")
-    return build_scenario(merged, registries, source=source)
+    named = settings.get("controller") is not None  # the user's own choice, the file's replaced
+    return build_scenario(merged, registries, source=source, imports_allowed=allow_imports or named)

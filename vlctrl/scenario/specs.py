@@ -337,6 +337,10 @@ class ControllerSpec:
             held (the default), or ``"continuous"``, the paper's continuous-time
             PI, its integral a state that MuJoCo's integrator advances with the
             arm (`vlctrl.control.pi`).
+        imports_allowed: Whether a ``MODULE:NAME`` name may be imported: the user
+            named it, or opted in to what a file names (`vlctrl.control.plugins`).
+            It travels with the scenario (to a sweep's workers) but is never
+            written out or read from a file.
     """
 
     name: str = "virtual-link"
@@ -345,9 +349,14 @@ class ControllerSpec:
     split: int | None = None
     options: Mapping[str, Any] = field(default_factory=dict)
     pi: str = "tustin"
+    imports_allowed: bool = field(default=False, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         _name(self.name, "controller name")
+        if not isinstance(self.imports_allowed, bool):
+            raise ConfigError(
+                f"imports_allowed must be True or False, got {self.imports_allowed!r}"
+            )
         if not isinstance(self.gains, Gains):
             raise ConfigError(f"gains must be a Gains, got {self.gains!r}")
         _one_of(self.reduction, REDUCTIONS, "reduction")

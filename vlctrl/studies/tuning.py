@@ -78,7 +78,8 @@ class TuningRule:
                 "trajectory": {"name": self.trajectory},
                 "controller": {"name": controller, "gains": {"kp": 1.0, "ki": 1.0}},
                 "sim": {"duration": self.duration, "window": list(self.window)},
-            }
+            },
+            imports_allowed=True,  # the controller a user asked to tune, by name or path
         )
 
 
@@ -155,7 +156,8 @@ def tune(
         workers: `vlctrl.studies.sweep.run_many` workers.
     """
     rule = rule or TuningRule()
-    check_controller(controller)  # a MODULE:NAME is imported and its gain space declared
+    # the caller's own choice: a MODULE:NAME is imported and its gain space declared
+    check_controller(controller, imports_allowed=True)
     space = space or gain_space(controller)
     scenario = base or rule.scenario(controller)
     grid = [Gains(kp=a, ki=b, name="tuned") for a, b in space.grid()]

@@ -93,6 +93,9 @@ class BenchMatrix:
         sweep_trajectories: Trajectories the sweeps run on (None: all).
         crossed: Run every condition at every speed.
         seed: The noise seed of every condition (None: each condition's own).
+        imports_allowed: The controllers' ``MODULE:NAME`` paths the user allowed to
+            be imported (named with ``--controller``, or any with ``--allow-imports``);
+            never written to, nor read from, a config file.
     """
 
     controllers: tuple[str, ...]
@@ -113,6 +116,7 @@ class BenchMatrix:
     sweep_trajectories: tuple[str, ...] | None = None
     crossed: bool = False
     seed: int | None = None
+    imports_allowed: frozenset[str] = frozenset()
 
     def condition(self, name: str) -> Conditions:
         """The conditions named ``name``, with the matrix's seed if it sets one."""
@@ -258,9 +262,21 @@ def _window(value: Any, source: str) -> tuple[float, float | None]:
 
 
 def matrix_from_mapping(
-    data: Mapping[str, Any], base: BenchMatrix, *, source: str = "bench config"
+    data: Mapping[str, Any],
+    base: BenchMatrix,
+    *,
+    source: str = "bench config",
+    imports_allowed: bool = False,
 ) -> BenchMatrix:
     """``base`` with the keys of a bench config (a TOML table) replacing its fields.
+
+    Args:
+        data: The config's keys.
+        base: The matrix they change.
+        source: Where they came from, in errors.
+        imports_allowed: Whether the ``MODULE:NAME`` controllers ``data`` names may be
+            imported (the command line's own, or ``--allow-imports``); without it such a
+            name is refused, unimported.
 
     Raises:
         ConfigError: an unknown key, controller, trajectory, arm, gain set or
@@ -278,10 +294,16 @@ def matrix_from_mapping(
         custom_conditions[name] = _custom_condition(name, table, source)
     gain_names = (*GAIN_SET_NAMES, *custom)
     condition_names = (*CONDITIONS, *custom_conditions)
-    out = replace(base, custom_gains=custom, custom_conditions=custom_conditions)
+    paths = outside_controllers(data.get("controllers"), source, imports_allowed=imports_allowed)
+    out = replace(
+        base,
+        custom_gains=custom,
+        custom_conditions=custom_conditions,
+        imports_allowed=base.imports_allowed | frozenset(paths),
+    )
     fields_: dict[str, Any] = {}
     lists = {
-        "controllers": (*controller_names(), *outside_controllers(data.get("controllers"), source)),
+        "controllers": (*controller_names(), *paths),
         "trajectories": BENCH_TRAJECTORIES,
         "arms": tuple(ARMS),
         "gain_sets": gain_names,
@@ -319,10 +341,14 @@ def matrix_from_mapping(
     return replace(out, **fields_)
 
 
-def load_matrix(path: str | Path, base: BenchMatrix) -> BenchMatrix:
-    """Read a bench config file over ``base``."""
+def load_matrix(
+    path: str | Path, base: BenchMatrix, *, imports_allowed: bool = False
+) -> BenchMatrix:
+    """Read a bench config file over ``base`` (its ``MODULE:NAME``s imported only if allowed)."""
     data = load_toml_file(path, what="bench config")
-    return matrix_from_mapping(data, base, source=f"bench config {path}")
+    return matrix_from_mapping(
+        data, base, source=f"bench config {path}", imports_allowed=imports_allowed
+    )
 
 
 def with_command_line_condition(

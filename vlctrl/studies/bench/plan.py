@@ -142,7 +142,8 @@ def plan(matrix: BenchMatrix) -> BenchPlan:
         if not getattr(matrix, key):
             raise ConfigError(f"the bench matrix is empty: no {key.replace('_', ' ')}")
     for controller in matrix.controllers:
-        check_controller(controller, "bench:")  # a plug-in's gain space, before its cells
+        # a plug-in's gain space, before its cells (a path only if the user allowed it)
+        check_controller(controller, "bench:", imports_allowed=controller in matrix.imports_allowed)
     cells: list[Cell] = []
     for controller in matrix.controllers:
         for trajectory in matrix.trajectories:
@@ -214,4 +215,5 @@ def cell_scenario(
             "conditions": {**conditions_mapping(matrix.condition(condition)), "speed_rad_s": speed},
         },
         source=f"bench cell {where}",
+        imports_allowed=controller in matrix.imports_allowed,
     )

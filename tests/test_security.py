@@ -110,3 +110,53 @@ def test_a_file_named_like_a_built_in_trajectory_does_not_replace_it(
     assert scenario.trajectory.name == "circle" and "path" not in scenario.trajectory.params
     named = vlctrl.load_scenario(trajectory="./circle")  # a path is still a path
     assert named.trajectory.name == "csv"
+
+
+def test_a_scenario_file_runs_no_code_unless_asked(tmp_path: Path) -> None:
+    (tmp_path / "marking_controller.py").write_text(MARKING_MODULE)
+    mark = tmp_path / "mark"
+    (tmp_path / "s.toml").write_text('[controller]\nname = "marking_controller:Zero"\n')
+    short = ["--duration", "0.05", "--window", "0.01", "--no-figures"]
+    for command in (["run", "s.toml", *short, "--out", "r"], ["validate", "s.toml", "--out", "v"]):
+        refused = _vlctrl(*command, cwd=tmp_path, mark=mark)
+        assert refused.returncode == 2, refused.stderr
+        assert refused.stderr.count("\n") == 1 and "--allow-imports" in refused.stderr
+        assert not mark.exists()  # refused before the import
+        assert not (tmp_path / command[-1]).exists()  # and before anything was written
+    asked = _vlctrl(
+        "run", "s.toml", *short, "--allow-imports", "--out", "r", cwd=tmp_path, mark=mark
+    )
+    assert asked.returncode == 0, asked.stderr
+    assert mark.exists()
+
+
+def test_a_bench_config_runs_no_code_unless_asked(tmp_path: Path) -> None:
+    (tmp_path / "marking_controller.py").write_text(MARKING_MODULE)
+    mark = tmp_path / "mark"
+    (tmp_path / "b.toml").write_text('controllers = ["marking_controller:Zero"]\n')
+    refused = _vlctrl("bench", "--config", "b.toml", "--out", "b", cwd=tmp_path, mark=mark)
+    assert refused.returncode == 2 and "--allow-imports" in refused.stderr, refused.stderr
+    assert not mark.exists() and not (tmp_path / "b").exists()
+
+
+def test_the_permission_is_never_written_to_nor_read_from_a_file(tmp_path: Path) -> None:
+    import vlctrl
+    from vlctrl.scenario.loading import scenario_to_mapping
+
+    scenario = vlctrl.load_scenario(controller="virtual-link")
+    assert scenario.controller.imports_allowed  # named by the caller
+    assert "imports_allowed" not in scenario_to_mapping(scenario)["controller"]
+    sneaky = tmp_path / "sneaky.toml"
+    sneaky.write_text('[controller]\nname = "x_mod:X"\nimports_allowed = true\n')
+    with pytest.raises(ConfigError, match="unknown key 'imports_allowed'"):
+        vlctrl.load_scenario(sneaky)
+
+
+def test_the_environment_takes_a_files_code_only_when_asked(tmp_path: Path) -> None:
+    gymnasium = pytest.importorskip("gymnasium")
+    import vlctrl.envs  # noqa: F401
+
+    (tmp_path / "s.toml").write_text('[controller]\nname = "never_imported_mod:X"\n')
+    with pytest.raises(ConfigError, match="allow_imports=True"):
+        gymnasium.make("vlctrl/ArmTracking-v0", scenario=str(tmp_path / "s.toml"))
+    assert "never_imported_mod" not in sys.modules

@@ -1,13 +1,15 @@
-"""``vlctrl list``: the registered controllers (installed plug-ins too), trajectories, gain sets."""
+"""``vlctrl list``: the bundled scenarios, the registered controllers, trajectories, gain sets."""
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Any
 
 from vlctrl.cli import COMMANDS
 from vlctrl.control.registry import CONTROLLERS, controller_names, plugin_names
 from vlctrl.references.trajectories import TRAJECTORIES
+from vlctrl.scenario.bundled import bundled_scenarios
 from vlctrl.scenario.gains import TUNED_GAINS, describe_gains
 
 __all__ = ["register"]
@@ -20,7 +22,10 @@ def register(subparsers: Any) -> None:
 
 
 def handle(args: argparse.Namespace) -> int:
-    """Print the registries."""
+    """Print the bundled scenarios and the registries."""
+    print("scenarios (vlctrl run NAME, vlctrl.load_scenario(NAME), from any directory):")
+    for name, path in bundled_scenarios().items():
+        print(f"  {name:24s} {_summary(path)}")
     print("controllers:")
     plugins = plugin_names()
     for name in controller_names():
@@ -39,3 +44,11 @@ def handle(args: argparse.Namespace) -> int:
     for name, gains in TUNED_GAINS.items():
         print(f"  {'tuned (' + name + ')':24s} {describe_gains(name, gains)} (vlctrl tune)")
     return 0
+
+
+def _summary(path: Path) -> str:
+    """A bundled file's first comment line (what it is), without the ``#``."""
+    for line in path.read_text(encoding="utf-8").splitlines():
+        if line.startswith("#"):
+            return line.lstrip("# ").strip()
+    return ""

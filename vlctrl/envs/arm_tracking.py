@@ -61,6 +61,7 @@ from vlctrl.errors import ConfigError
 from vlctrl.pipeline.runs import score_recording
 from vlctrl.recording import Recording
 from vlctrl.results.metrics import Metrics
+from vlctrl.scenario.bundled import bundled_dir
 from vlctrl.scenario.specs import Scenario
 from vlctrl.sim.stepper import ArmStepper
 
@@ -248,13 +249,8 @@ def _scenario(source: ScenarioSource | None, overrides: dict[str, Any]) -> Scena
 
 
 def _default_scenario_path() -> Path:
-    """scenarios/case1_circle.toml of a checkout, or the copy inside an installed wheel."""
-    package = Path(__file__).resolve().parents[1]
-    for folder in (package.parent / "scenarios", package / "_scenarios"):
-        path = folder / f"{DEFAULT_SCENARIO}.toml"
-        if path.is_file():
-            return path
-    raise ConfigError(f"no {DEFAULT_SCENARIO}.toml found: give scenario=")  # pragma: no cover
+    """The bundled case1_circle.toml (a checkout's, or the copy inside an installed wheel)."""
+    return bundled_dir() / f"{DEFAULT_SCENARIO}.toml"
 
 
 class _ArmFigure:

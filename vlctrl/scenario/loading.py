@@ -30,6 +30,7 @@ import numpy as np
 
 from vlctrl.errors import ConfigError
 from vlctrl.scenario import paper
+from vlctrl.scenario.bundled import bundled_path, bundled_scenarios, is_bundled_name
 from vlctrl.scenario.gains import GAIN_SET_NAMES, named_gains, paper_gains_apply
 from vlctrl.scenario.specs import (
     PLANES,
@@ -144,11 +145,20 @@ def load_toml_file(path: str | Path, *, what: str = "scenario file") -> dict[str
 def load_scenario_file(path: str | Path) -> dict[str, Any]:
     """Read a TOML scenario file into a mapping (validated later by `build_scenario`).
 
-    The name defaults to the file's stem, and a relative CSV ``path`` in
-    ``[trajectory.params]`` is taken relative to the file's folder (and stored
-    absolute), so a scenario reads the same whatever the working directory.
+    ``path`` may be a bundled scenario's name (``case1_circle``: no folder, no
+    suffix; `vlctrl.scenario.bundled`), which is the bundled file whatever the
+    working directory holds. The name defaults to the file's stem, and a relative
+    CSV ``path`` in ``[trajectory.params]`` is taken relative to the file's folder
+    (and stored absolute), so a scenario reads the same whatever the working directory.
     """
-    path = Path(path)
+    bundled = bundled_path(path) if isinstance(path, str) else None
+    if bundled is None and isinstance(path, str) and is_bundled_name(path):
+        if not Path(path).exists():
+            names = ", ".join(bundled_scenarios())
+            raise ConfigError(
+                f"scenario file {path} does not exist, nor is it a bundled scenario ({names})"
+            )
+    path = bundled or Path(path)
     data = load_toml_file(path, what="scenario file")
     data.setdefault("name", path.stem)
     trajectory = data.get("trajectory")

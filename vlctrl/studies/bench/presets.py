@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from vlctrl.errors import ConfigError
+from vlctrl.scenario.bundled import bundled_dir
 from vlctrl.scenario.loading import (
     arm_from_mapping,
     check_keys,
@@ -45,12 +46,8 @@ CONDITION_KEYS = tuple(f.name for f in fields(Conditions) if f.name != "speed_ra
 
 
 def bench_data_dir() -> Path:
-    """The folder of the bench's TOML files (the wheel's packaged copy first, then a checkout's)."""
-    package = Path(__file__).resolve().parents[2]
-    for candidate in (package / "_scenarios" / "bench", package.parent / "scenarios" / "bench"):
-        if (candidate / ARMS_FILE).is_file():
-            return candidate
-    raise ConfigError(f"cannot find the bench's preset folder (with {ARMS_FILE}) near {package}")
+    """The folder of the bench's TOML files: ``bench/`` of the bundled scenarios' folder."""
+    return bundled_dir() / "bench"
 
 
 @dataclass(frozen=True)

@@ -24,6 +24,7 @@ from typing import Any
 from vlctrl.errors import ConfigError
 from vlctrl.pipeline.scenarios import scenario_from_mapping
 from vlctrl.scenario import paper
+from vlctrl.scenario.bundled import bundled_dir
 from vlctrl.scenario.loading import load_scenario_file, merge_mappings
 from vlctrl.scenario.specs import Gains, Scenario
 
@@ -158,12 +159,8 @@ class DecompositionKey:
 
 
 def scenarios_dir() -> Path:
-    """The folder holding the case files (packaged copy first, then the repository's)."""
-    here = Path(__file__).resolve().parent
-    for candidate in (here.parents[1] / "_scenarios", here.parents[2] / "scenarios"):
-        if (candidate / CASES[0].file).is_file():
-            return candidate
-    raise ConfigError(f"cannot find the scenarios folder (with {CASES[0].file}) next to {here}")
+    """The folder holding the case files (`vlctrl.scenario.bundled.bundled_dir`)."""
+    return bundled_dir()
 
 
 @dataclass(frozen=True)

@@ -346,5 +346,32 @@ def test_load_scenario_parses_no_command_line(monkeypatch: pytest.MonkeyPatch) -
     )  # fmt: skip
     assert scenario.arm.lengths == (0.04,) * 4 and scenario.trajectory.params["amplitude"] == 0.004
     assert scenario.conditions.tip_force_n == (0.01, 0.0)
-    with pytest.raises(ConfigError, match="push-window: expected 2 arguments"):
+    with pytest.raises(ConfigError, match="push_window: expected 2 arguments"):
         vlctrl.load_scenario(push=(0.01, 0.0), push_window=0.2)
+
+
+@pytest.mark.parametrize(
+    ("keywords", "message"),
+    [
+        ({"duration": 0.01}, "set the window, e.g. window=0.5)"),
+        ({"noise_q": "loud"}, "noise_q: invalid float value: 'loud'"),
+        ({"push": (0.01, 0.0)}, "push FX,FY and push_window T0 T1 go together"),
+        ({"torque_limit": "a,b"}, "torque_limit"),
+        ({"integrator": "leapfrog"}, "integrator: invalid choice: 'leapfrog'"),
+    ],
+)
+def test_api_errors_name_the_keyword_not_the_flag(
+    keywords: dict[str, Any], message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(ConfigError) as refused:
+        vlctrl.load_scenario(CASE1, **keywords)
+    assert message in str(refused.value) and "--" not in str(refused.value)
+
+
+def test_the_command_line_still_names_its_flags(capsys: pytest.CaptureFixture[str]) -> None:
+    from vlctrl.cli import main
+
+    assert main(["run", str(CASE1), "--duration", "0.01", "--no-figures"]) == 2
+    assert "e.g. --window 0.5" in capsys.readouterr().err
+    assert main(["run", "--push", "0.01,0", "--no-figures"]) == 2
+    assert "--push FX,FY and --push-window T0 T1 go together" in capsys.readouterr().err

@@ -212,7 +212,7 @@ def test_list_into_a_closed_pipe_is_quiet() -> None:
         check=False,
         executable="/bin/bash",
     )
-    assert result.stdout == "controllers:\n"
+    assert result.stdout.startswith("scenarios (") and result.stdout.count("\n") == 1
     assert result.stderr == ""
 
 

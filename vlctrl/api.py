@@ -37,6 +37,7 @@ from vlctrl.pipeline import runs as pipeline
 from vlctrl.pipeline.scenarios import scenario_from_settings
 from vlctrl.results.mcap import DEFAULT_LOG_RATE_HZ, log_stride
 from vlctrl.results.records import run_record
+from vlctrl.scenario import spelling
 from vlctrl.scenario.gains import GAIN_SET_NAMES, GAIN_SPACES, named_gains, paper_gains_apply
 from vlctrl.scenario.loading import check_settings, default_gain_set, scenario_to_mapping
 from vlctrl.scenario.specs import Scenario
@@ -92,6 +93,13 @@ def load_scenario(
     """
     if not isinstance(allow_imports, bool):
         raise ConfigError(f"allow_imports must be True or False, got {allow_imports!r}")
+    with spelling.keywords():  # a refusal names the keyword given, not the CLI's flag
+        return _load_scenario(source, allow_imports, overrides)
+
+
+def _load_scenario(
+    source: ScenarioSource | None, allow_imports: bool, overrides: dict[str, Any]
+) -> Scenario:
     settings = check_settings(overrides)
     base: Mapping[str, Any] | None = None
     file: str | None = None

@@ -47,6 +47,7 @@ from vlctrl.scenario.specs import (
     finite,
     non_negative,
 )
+from vlctrl.scenario.spelling import keywords_active
 
 __all__ = [
     "MAX_TOML_BYTES",
@@ -502,6 +503,19 @@ SETTINGS: dict[str, Setting] = {
 }
 
 
+_KEYWORD_OF_FLAG = {setting.flag: key for key, setting in SETTINGS.items()}
+
+
+def _named(setting: Setting) -> str:
+    """The setting as the user wrote it: its flag's name (``noise-q``) or keyword (``noise_q``)."""
+    return _KEYWORD_OF_FLAG[setting.flag] if keywords_active() else setting.flag
+
+
+def _flag(key: str) -> str:
+    """A setting in a sentence: ``--noise-q`` on the command line, ``noise_q`` from Python."""
+    return key if keywords_active() else f"--{SETTINGS[key].flag}"
+
+
 def _text(value: Any, key: str) -> str:
     """A number or a name as the command line would give it (a float by its exact repr)."""
     if isinstance(value, bool):
@@ -523,7 +537,7 @@ def _converted(text: str, kind: type, setting: Setting) -> Any:
     try:
         return kind(text)
     except ValueError:
-        raise ConfigError(f"{setting.flag}: invalid {kind.__name__} value: {text!r}") from None
+        raise ConfigError(f"{_named(setting)}: invalid {kind.__name__} value: {text!r}") from None
 
 
 def _setting_text(key: str, setting: Setting, value: Any) -> Any:
@@ -544,9 +558,9 @@ def _setting_value(setting: Setting, text: Any) -> Any:
     kind = setting.kind
     if kind in ("floats", "pair"):
         if kind == "floats" and not text:
-            raise ConfigError(f"{setting.flag}: expected at least one argument")
+            raise ConfigError(f"{_named(setting)}: expected at least one argument")
         if kind == "pair" and len(text) != 2:
-            raise ConfigError(f"{setting.flag}: expected 2 arguments")
+            raise ConfigError(f"{_named(setting)}: expected 2 arguments")
         return [_converted(item, float, setting) for item in text]
     if kind == "int":
         return _converted(text, int, setting)
@@ -554,7 +568,7 @@ def _setting_value(setting: Setting, text: Any) -> Any:
         return _converted(text, float, setting)
     if kind == "choice" and text not in setting.choices:
         choices = ", ".join(repr(choice) for choice in setting.choices)
-        raise ConfigError(f"{setting.flag}: invalid choice: {text!r} (choose from {choices})")
+        raise ConfigError(f"{_named(setting)}: invalid choice: {text!r} (choose from {choices})")
     return text
 
 
@@ -625,15 +639,15 @@ def condition_overrides(settings: Mapping[str, Any]) -> dict[str, Any]:
         if value is not None:
             out[key] = value
     if settings.get("torque_limit") is not None:
-        limit = number_list(settings["torque_limit"], "--torque-limit")
+        limit = number_list(settings["torque_limit"], _flag("torque_limit"))
         out["torque_limit_nm"] = limit if isinstance(limit, list) else [limit]
     if settings.get("push") is not None:
-        force = number_list(settings["push"], "--push")
+        force = number_list(settings["push"], _flag("push"))
         if not isinstance(force, list) or len(force) != 2:
-            raise ConfigError(f"--push expects FX,FY in N, got {settings['push']!r}")
+            raise ConfigError(f"{_flag('push')} expects FX,FY in N, got {settings['push']!r}")
         out["tip_force_n"] = force
     if ("tip_force_n" in out) != ("tip_force_window_s" in out):
-        raise ConfigError("--push FX,FY and --push-window T0 T1 go together")
+        raise ConfigError(f"{_flag('push')} FX,FY and {_flag('push_window')} T0 T1 go together")
     return out
 
 
@@ -649,7 +663,7 @@ def _overrides(settings: Mapping[str, Any], trajectory_names: Sequence[str]) -> 
         arm["links"] = settings["links"]
     for key in ("lengths", "masses"):
         if settings.get(key) is not None:
-            arm[key] = number_list(settings[key], f"--{key}")
+            arm[key] = number_list(settings[key], _flag(key))
     if settings.get("plane") is not None:
         arm["plane"] = settings["plane"]
     trajectory: dict[str, Any] = {}
@@ -709,7 +723,7 @@ def _param_items(params: Mapping[str, str] | Sequence[str]) -> list[tuple[str, s
         key, value = item if isinstance(item, tuple) else item.partition("=")[::2]
         if (not isinstance(item, tuple) and "=" not in item) or not key.strip():
             shown = item if isinstance(item, str) else f"{key}={value}"
-            raise ConfigError(f"--param expects KEY=VALUE, got {shown!r}")
+            raise ConfigError(f"{_flag('params')} expects KEY=VALUE, got {shown!r}")
         items.append((key, value))
     return items
 
@@ -793,7 +807,7 @@ def scenario_from_settings(
             value = _table(base, "arm").get(key)
             if isinstance(value, list) and len(value) != overrides["arm"]["links"]:
                 raise ConfigError(
-                    f"--links {overrides['arm']['links']} contradicts the "
+                    f"{_flag('links')} {overrides['arm']['links']} contradicts the "
                     f"{len(value)} {key} in {file}"
                 )
     merged = merge_mappings(base, overrides)

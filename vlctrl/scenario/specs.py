@@ -21,6 +21,7 @@ from typing import Any
 
 from vlctrl.errors import ConfigError
 from vlctrl.scenario import paper
+from vlctrl.scenario.spelling import example
 
 __all__ = [
     "INTEGRATORS",
@@ -438,7 +439,8 @@ class SimParams:
         if start >= end_value:
             raise ConfigError(
                 f"window start {start} s is not before its end {end_value} s "
-                f"(the run lasts {duration} s; set the window, e.g. --window 0.5)"
+                f"(the run lasts {duration} s; set the window, e.g. "
+                f"{example('window', 'window', '0.5')})"
             )
         substeps = self.substeps
         if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:

@@ -116,7 +116,8 @@ def test_a_bad_module_name_is_one_line(
 
 def test_a_factory_that_returns_no_controller_fails_in_one_line(tmp_path: Path) -> None:
     (tmp_path / "badfactory.py").write_text(
-        "import vlctrl\n\n\n@vlctrl.makes_controller\ndef make(context):\n    return 'a controller'\n"
+        "import vlctrl\n\n\n@vlctrl.makes_controller\n"
+        "def make(context):\n    return 'a controller'\n"
     )
     done = vlctrl_subprocess(
         "run", "--controller", "badfactory:make", *SHORT, "--out", str(tmp_path / "r"),

@@ -18,6 +18,7 @@ from vlctrl.cli import main
 from vlctrl.cli.scenario_args import add_scenario_arguments, scenario_from_args
 from vlctrl.control.base import ControllerContext
 from vlctrl.errors import ConfigError
+from vlctrl.scenario.loading import scenario_to_mapping
 
 CASE1 = REPO / "scenarios" / "case1_circle.toml"
 SHORT: dict[str, Any] = {"duration": 0.3, "window": (0.1, 0.3)}
@@ -369,9 +370,28 @@ def test_api_errors_name_the_keyword_not_the_flag(
 
 
 def test_the_command_line_still_names_its_flags(capsys: pytest.CaptureFixture[str]) -> None:
-    from vlctrl.cli import main
-
     assert main(["run", str(CASE1), "--duration", "0.01", "--no-figures"]) == 2
     assert "e.g. --window 0.5" in capsys.readouterr().err
     assert main(["run", "--push", "0.01,0", "--no-figures"]) == 2
     assert "--push FX,FY and --push-window T0 T1 go together" in capsys.readouterr().err
+
+
+def test_switching_the_trajectory_drops_the_other_ones_parameters(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The circle's amplitude means nothing to the knot: dropped, and the records say so."""
+    knot = vlctrl.load_scenario(CASE1, trajectory="knot", duration=0.05, window=0.01)
+    assert knot.trajectory.name == "knot" and "amplitude" not in knot.trajectory.params
+    (note,) = knot.notes
+    assert note == (
+        "trajectory knot replaced the scenario's circle: its parameters (amplitude, omega) "
+        "were dropped"
+    )
+    assert "notes" not in scenario_to_mapping(knot)  # scenario.toml says what ran
+    argv = ["run", str(CASE1), "--trajectory", "knot", "--duration", "0.05", "--window", "0.01"]
+    assert main([*argv, "--no-figures", "--out", str(tmp_path / "r")]) == 0
+    assert "note: --trajectory knot replaced the scenario's circle" in capsys.readouterr().out
+    record = json.loads((tmp_path / "r" / "metrics.json").read_text())
+    assert record["notes"] == [note.replace("trajectory knot", "--trajectory knot")]
+    same = vlctrl.load_scenario(CASE1, trajectory="circle")  # not a switch: nothing dropped
+    assert same.notes == () and same.trajectory.params

@@ -172,6 +172,8 @@ def _report(out: Path, prepared: Prepared, metrics: Metrics, outcome: RunOutcome
     if stopped is not None:
         raise stopped  # not a user's error: a bug, with its traceback
     print(summary(prepared, metrics))
+    for note in prepared.scenario.notes:
+        print(f"  note: {note}")
     print(f"  {wrote}")
     late = interrupts.received()
     if late is not None:

@@ -58,6 +58,8 @@ def run_record(
         **metrics.to_json(),
         "versions": versions(),
     }
+    if scenario.notes:  # what loading changed of what was given
+        record["notes"] = list(scenario.notes)
     return json_safe(record)
 
 

@@ -21,7 +21,7 @@ import math
 import os
 import tomllib
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from numbers import Integral, Real
 from pathlib import Path
 from typing import Any, TypeVar
@@ -236,6 +236,7 @@ def build_scenario(
 def scenario_to_mapping(scenario: Scenario) -> dict[str, Any]:
     """The inverse of `build_scenario`: plain values only, TOML-writable."""
     out = asdict(scenario)
+    del out["notes"]  # what loading changed goes to the records; this says what runs
     out["controller"]["options"] = dict(scenario.controller.options)
     del out["controller"]["imports_allowed"]  # the user's say, never a file's
     out["trajectory"]["params"] = dict(scenario.trajectory.params)
@@ -800,6 +801,7 @@ def scenario_from_settings(
     else:
         base = load_scenario_file(file) if file else {}
     overrides = _overrides(settings, registries.trajectory_names())
+    notes = _switch_trajectory(base, overrides)
     _fill_gains_from_their_set(base, overrides, registries)
     # links without lengths repeats a single file length rather than clashing with a list.
     if "links" in overrides.get("arm", {}) and "lengths" not in overrides.get("arm", {}):
@@ -815,4 +817,29 @@ def scenario_from_settings(
         merged["name"] = _default_name(merged)
     source = source or (str(file) if file else "command line")
     named = settings.get("controller") is not None  # the user's own choice, the file's replaced
-    return build_scenario(merged, registries, source=source, imports_allowed=allow_imports or named)
+    scenario = build_scenario(
+        merged, registries, source=source, imports_allowed=allow_imports or named
+    )
+    return replace(scenario, notes=scenario.notes + notes) if notes else scenario
+
+
+def _switch_trajectory(base: dict[str, Any], overrides: Mapping[str, Any]) -> tuple[str, ...]:
+    """Drop ``base``'s trajectory parameters where the settings switch to another trajectory.
+
+    Returns the note that says so (none if nothing was dropped). The parameters of
+    one trajectory mean nothing to another (the circle's ``amplitude`` is not the
+    knot's), so a switch by flag or keyword starts from the new one's defaults.
+    """
+    name = overrides.get("trajectory", {}).get("name")
+    table = base.get("trajectory")
+    if name is None or not isinstance(table, dict):
+        return ()
+    before = table.get("name", "circle")
+    params = table.get("params")
+    if before == name or not isinstance(params, dict) or not params:
+        return ()
+    del table["params"]
+    return (
+        f"{_flag('trajectory')} {name} replaced the scenario's {before}: its parameters "
+        f"({', '.join(sorted(params))}) were dropped",
+    )

@@ -551,6 +551,10 @@ class Scenario:
     """Everything one closed-loop run depends on.
 
     Checks what no single part can: that the controller's split fits the arm.
+
+    ``notes`` say what loading changed of what the user gave (a trajectory switched
+    by a flag drops the file's parameters of the other one); they go into the run's
+    records, not into its scenario.toml (which says what ran).
     """
 
     arm: ArmParams = field(default_factory=ArmParams)
@@ -559,6 +563,7 @@ class Scenario:
     sim: SimParams = field(default_factory=SimParams)
     name: str = "run"
     conditions: Conditions = field(default_factory=Conditions)
+    notes: tuple[str, ...] = field(default=(), compare=False)
 
     def __post_init__(self) -> None:
         for key, kind in (
@@ -571,6 +576,8 @@ class Scenario:
             if not isinstance(getattr(self, key), kind):
                 raise ConfigError(f"{key} must be a {kind.__name__}, got {getattr(self, key)!r}")
         _name(self.name, "name")
+        if not isinstance(self.notes, tuple) or not all(isinstance(n, str) for n in self.notes):
+            raise ConfigError(f"notes must be a tuple of strings, got {self.notes!r}")
         links = self.arm.links
         split = self.controller.split
         if split is not None and not split <= links - 1:

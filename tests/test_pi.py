@@ -5,6 +5,9 @@ With s -> (2/dt)(z - 1)/(z + 1), C(z) = Kp + Ki (dt/2)(z + 1)/(z - 1), so
 U(z)(1 - z^-1) = [(Kp + Ki dt/2) + (Ki dt/2 - Kp) z^-1] E(z), that is
 
     u[k] = u[k-1] + (Kp + Ki dt/2) e[k] + (Ki dt/2 - Kp) e[k-1],   u[-1] = e[-1] = 0.
+
+Then both PIs' small parts by hand (the Tustin `DiscretePI` and the `ContinuousPI`): who
+advances the integral, what they report, and which one a controller spec builds.
 """
 
 from __future__ import annotations
@@ -16,7 +19,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vlctrl.control.pi import DiscretePI
+from vlctrl.control.pi import ContinuousPI, DiscretePI, tip_pi_for
+from vlctrl.errors import ConfigError
+from vlctrl.scenario.specs import ControllerSpec, Gains
 
 
 def tustin_by_hand(kp: float, ki: float, dt: float, errors: list[float]) -> list[float]:
@@ -67,6 +72,42 @@ def test_step_response_integrates_the_error() -> None:
 def test_zero_integral_gain_is_a_pure_gain() -> None:
     pi = DiscretePI.from_gains(3.0, 0.0, 1e-3)
     assert float(pi.output(2.0, 100.0)) == 6.0
+    assert (pi.direct, pi.integral_gain, pi.dt, pi.kp, pi.ki) == (3.0, 0.0, 1e-3, 3.0, 0.0)
+
+
+def test_the_discrete_pi_advances_its_integral_by_dt_times_the_error() -> None:
+    pi = DiscretePI.from_gains(2.0, 8.0, 0.25)
+    assert (pi.kp, pi.ki, pi.dt, pi.continuous) == (2.0, 8.0, 0.25, False)
+    assert pi.integral_step == 0.25
+    np.testing.assert_allclose(pi.advance([1.0, -2.0], [4.0, 0.5]), [2.0, -1.875], rtol=1e-15)
+    # d = Kp + Ki dt/2 = 3, g = Ki = 8
+    np.testing.assert_allclose(pi.output([1.0, 2.0], [0.5, -1.0]), [7.0, -2.0], rtol=1e-12)
+    assert pi.parameters() == {"kp": 2.0, "ki": 8.0, "pi_discretisation": "tustin"}
+
+
+@pytest.mark.parametrize("dt", [0.0, -1e-3])
+def test_a_pi_needs_a_positive_step(dt: float) -> None:
+    with pytest.raises(ConfigError, match="positive"):
+        DiscretePI.from_gains(1.0, 1.0, dt)
+
+
+def test_the_continuous_pi_leaves_its_integral_to_mujoco() -> None:
+    pi = ContinuousPI(2.0, 8.0, 0.25)
+    assert (pi.direct, pi.integral_gain, pi.integral_step, pi.continuous) == (2.0, 8.0, 0.0, True)
+    integral = np.array([1, -2])
+    advanced = pi.advance(integral, [4.0, 0.5])
+    assert advanced.dtype == np.float64
+    np.testing.assert_array_equal(advanced, [1.0, -2.0])
+    np.testing.assert_allclose(pi.output([1.0, 2.0], [0.5, -1.0]), [6.0, -4.0], rtol=1e-15)
+    assert pi.parameters() == {"kp": 2.0, "ki": 8.0, "pi_discretisation": "continuous"}
+
+
+@pytest.mark.parametrize(("kind", "cls"), [("tustin", DiscretePI), ("continuous", ContinuousPI)])
+def test_tip_pi_for_builds_the_pi_the_spec_names(kind: str, cls: type) -> None:
+    spec = ControllerSpec(gains=Gains(kp=4.0, ki=6.0, name="custom"), pi=kind)
+    pi = tip_pi_for(spec, 0.01)
+    assert isinstance(pi, cls)
+    assert (pi.kp, pi.ki, pi.dt) == (4.0, 6.0, 0.01)
 
 
 def c2d_read_off(kp: float, ki: float, dt: float) -> tuple[float, float]:

@@ -1,8 +1,9 @@
-"""The README's headline numbers, pinned at +-5 % by the runs that produce them.
+"""The README's headline numbers, pinned to 1e-9 relative by the runs that produce them.
 
-Each test quotes the README sentence it pins. The values are the README's, as
-printed; the runs are the ones the README names (the full 5 s of
-scenarios/case1_circle.toml take about a second each).
+The runs are deterministic (the same steps in the same order), so each figure is pinned to the
+value a run of the code gives, printed with ``repr``: a change that moves one by 1e-8 relative
+(a 1 % error in a link's inertia moves them by far more) fails here. Each test also quotes the
+README sentence it backs, and checks the figure rounds to the digits the README prints.
 """
 
 from __future__ import annotations
@@ -19,11 +20,36 @@ from vlctrl.studies.reproduce.analysis import analyse_loop
 from vlctrl.studies.validation import validate
 
 CASE1 = Path(__file__).resolve().parents[1] / "scenarios" / "case1_circle.toml"
-PIN = 0.05
+PIN = 1e-9  # relative
 
 
 def case1(**overrides: Any) -> Scenario:
     return scenario_from_mapping(merge_mappings(load_scenario_file(CASE1), overrides))
+
+
+def pinned(value: float, exact: float, printed: str) -> bool:
+    """``value`` is ``exact`` to `PIN` relative and, to ``printed``'s digits, ``printed``.
+
+    The digits are the significant ones of ``printed``'s mantissa ("6100": 2, "7.0e-11": 2).
+    """
+    mantissa = printed.split("e", maxsplit=1)[0]
+    if "." not in mantissa:
+        mantissa = mantissa.rstrip("0")
+    digits = len(mantissa.replace(".", "").lstrip("0"))
+    return value == pytest.approx(exact, rel=PIN) and float(f"{value:.{digits}g}") == float(printed)
+
+
+def test_pinned_checks_both_the_value_and_the_printed_digits() -> None:
+    assert pinned(16.558423708343494, 16.558423708343494, "16.56")
+    assert not pinned(16.558423708343494 * (1 + 1e-8), 16.558423708343494, "16.56")
+    assert not pinned(16.558423708343494, 16.558423708343494, "16.55")
+    assert pinned(0.0004735507856835214, 0.0004735507856835214, "0.0004736")
+    assert not pinned(0.0004735507856835214, 0.0004735507856835214, "0.0004735")
+    assert pinned(7.038323622348069e-11, 7.038323622348069e-11, "7.0e-11")
+    assert not pinned(7.038323622348069e-11, 7.038323622348069e-11, "7.1e-11")
+    assert pinned(6140.841361436312, 6140.841361436312, "6100")
+    assert not pinned(6140.841361436312, 6140.841361436312, "6200")
+    assert pinned(0.005832924471156684, 0.005832924471156684, "0.006")
 
 
 def test_table_iii_circle() -> None:
@@ -38,10 +64,10 @@ def test_table_iii_circle() -> None:
     metrics = run_scenario(scenario).metrics
     assert metrics.status == "completed"
     assert metrics.window_s == (1.0, 5.0)
-    assert metrics.max_abs_error_mm["x"] == pytest.approx(16.56, rel=PIN)
-    assert metrics.max_abs_error_mm["y"] == pytest.approx(12.36, rel=PIN)
-    assert metrics.rms_error_mm["x"] == pytest.approx(7.834, rel=PIN)
-    assert metrics.rms_error_mm["y"] == pytest.approx(6.828, rel=PIN)
+    assert pinned(metrics.max_abs_error_mm["x"], 16.558423708343494, "16.56")
+    assert pinned(metrics.max_abs_error_mm["y"], 12.359531624657153, "12.36")
+    assert pinned(metrics.rms_error_mm["x"], 7.834176204087511, "7.834")
+    assert pinned(metrics.rms_error_mm["y"], 6.827510191305236, "6.828")
 
 
 def test_tuned_circle() -> None:
@@ -56,10 +82,10 @@ def test_tuned_circle() -> None:
     metrics = run_scenario(scenario).metrics
     assert metrics.status == "completed"
     assert metrics.window_s == (1.0, 5.0)
-    assert metrics.max_abs_error_mm["x"] == pytest.approx(0.0004736, rel=PIN)
-    assert metrics.max_abs_error_mm["y"] == pytest.approx(0.01208, rel=PIN)
-    assert metrics.rms_error_mm["x"] == pytest.approx(0.0002616, rel=PIN)
-    assert metrics.rms_error_mm["y"] == pytest.approx(0.006404, rel=PIN)
+    assert pinned(metrics.max_abs_error_mm["x"], 0.0004735507856835214, "0.0004736")
+    assert pinned(metrics.max_abs_error_mm["y"], 0.01207644981143785, "0.01208")
+    assert pinned(metrics.rms_error_mm["x"], 0.0002616481217569756, "0.0002616")
+    assert pinned(metrics.rms_error_mm["y"], 0.006403979626262096, "0.006404")
 
 
 def test_loop_bandwidths() -> None:
@@ -68,12 +94,12 @@ def test_loop_bandwidths() -> None:
     other"; and "Step and integrator": the tuned loop's "bandwidth 750 and 6100 rad/s along
     its two principal directions".
     """
-    paper_loop = analyse_loop(case1())
-    assert paper_loop.bandwidth_rad_s["mode1_continuous"] == pytest.approx(7.7, rel=PIN)
-    assert paper_loop.bandwidth_rad_s["mode2_continuous"] == pytest.approx(0.006, rel=PIN)
-    tuned_loop = analyse_loop(case1(controller={"gains": "tuned"}))
-    assert tuned_loop.bandwidth_rad_s["mode1_continuous"] == pytest.approx(6100, rel=PIN)
-    assert tuned_loop.bandwidth_rad_s["mode2_continuous"] == pytest.approx(750, rel=PIN)
+    paper_loop = analyse_loop(case1()).bandwidth_rad_s
+    assert pinned(paper_loop["mode1_continuous"], 7.677004027782652, "7.7")
+    assert pinned(paper_loop["mode2_continuous"], 0.005832924471156684, "0.006")
+    tuned_loop = analyse_loop(case1(controller={"gains": "tuned"})).bandwidth_rad_s
+    assert pinned(tuned_loop["mode1_continuous"], 6140.841361436312, "6100")
+    assert pinned(tuned_loop["mode2_continuous"], 750.2275976651141, "750")
 
 
 def test_bond_graph_agreement() -> None:
@@ -85,5 +111,5 @@ def test_bond_graph_agreement() -> None:
     """
     result = validate(case1(sim={"duration": 2.0}))
     assert result.mujoco.steps == 20_000
-    assert result.max_tip_deviation_m == pytest.approx(7.0e-11, rel=PIN)
-    assert result.max_joint_deviation_rad == pytest.approx(5.3e-10, rel=PIN)
+    assert pinned(result.max_tip_deviation_m, 7.038323622348069e-11, "7.0e-11")
+    assert pinned(result.max_joint_deviation_rad, 5.334473973661602e-10, "5.3e-10")

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import os
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +25,7 @@ from vlctrl.errors import ConfigError
 from vlctrl.references.trajectories import CsvTrajectory, make_trajectory
 from vlctrl.scenario.gains import GAIN_SPACES, TUNED_GAINS, named_gains
 from vlctrl.sim.runner import prepare, run_scenario
+from vlctrl.studies.tuning import TuningRule
 
 BASELINES = [
     "jacobian-transpose",
@@ -273,9 +274,7 @@ def test_mink_refuses_an_ik_rate_that_does_not_divide_the_control_rate() -> None
         )
 
 
-@pytest.mark.skipif(
-    os.environ.get("VLCTRL_SLOW") != "1", reason="re-tunes every baseline: set VLCTRL_SLOW=1"
-)
+@pytest.mark.slow  # re-tunes every baseline; the quick twin is the next test
 @pytest.mark.parametrize("name", BASELINES)
 def test_stored_tuned_gains_are_the_procedures_result(name: str) -> None:
     from vlctrl.studies.tuning import tune
@@ -289,14 +288,14 @@ def test_stored_tuned_gains_are_the_procedures_result(name: str) -> None:
     )
 
 
-def test_every_stored_tuned_gain_set_meets_the_tuning_rule() -> None:
-    """The cheap half of the re-tune above: each stored set is feasible and has its gain margin."""
-    from dataclasses import replace
+def check_the_stored_gains_meet(rule: TuningRule) -> None:
+    """Each stored tuned set is feasible under ``rule``, and completes with both gains doubled.
 
+    One batch per controller (the stored and the doubled set share a model).
+    """
     from vlctrl.studies.sweep import run_many
-    from vlctrl.studies.tuning import Candidate, TuningResult, TuningRule
+    from vlctrl.studies.tuning import Candidate, TuningResult
 
-    rule = TuningRule()
     names = [name for name in BASELINES if name != "mink" or mink_available()]
     scenarios = []
     for name in names:
@@ -312,3 +311,18 @@ def test_every_stored_tuned_gain_set_meets_the_tuning_rule() -> None:
         stressed = Candidate.from_sweep(TUNED_GAINS[name], results[2 * i + 1])
         assert TuningResult(name, rule, (), None).feasible(tuned), name
         assert stressed.completed, name
+
+
+def test_every_stored_tuned_gain_set_meets_the_tuning_rule() -> None:
+    """The cheap half of the re-tune above, over the first second of the rule's run.
+
+    A set's peak torque comes in the start-up, where the reference sets off at A w from rest,
+    and gains that destabilise the loop make the arm run away over the loop's fast time
+    constants; the full run is the next test's.
+    """
+    check_the_stored_gains_meet(replace(TuningRule(), duration=1.0, window=(0.5, 1.0)))
+
+
+@pytest.mark.slow  # the rule's full 3 s runs; the quick twin is the test above
+def test_every_stored_tuned_gain_set_meets_the_tuning_rule_over_its_full_run() -> None:
+    check_the_stored_gains_meet(TuningRule())

@@ -278,12 +278,18 @@ def test_continuous_runs_batched_beside_one_that_stopped_are_rerun_alone() -> No
 # The paper-level pair of `make reproduce`, rerun with `vlctrl run`
 
 # What `make reproduce` (vlctrl reproduce --out results/reproduction --force) found and its
-# report and the README quote: the continuous sweep's paper-level pair, and its max |e| [mm].
+# report and the README quote: the continuous sweep's paper-level pair, and its max |e| [mm],
+# as printed there (three digits) and as a `vlctrl run` of the pair gives it (repr).
 PAPER_LEVEL_PAIR = (150.0, 1e6)
 PAPER_LEVEL_ERRORS_MM = {
     "circle": {"x": 0.000143, "y": 0.00212},
     "eight": {"x": 0.000101, "y": 0.000394},
     "knot": {"x": 0.000197, "y": 0.00247},
+}
+PAPER_LEVEL_RUN_ERRORS_MM = {
+    "circle": {"x": 0.00014254134288269743, "y": 0.0021187053794308186},
+    "eight": {"x": 0.00010085634657291953, "y": 0.0003941855305222841},
+    "knot": {"x": 0.0001967668941402559, "y": 0.00247253287725957},
 }
 
 
@@ -326,8 +332,10 @@ def test_the_paper_level_pair_rerun_with_vlctrl_run_gives_the_reported_errors(
             error = metrics["max_abs_error_mm"][axis]
             # the single run is the batched sweep's, to rounding ...
             assert error == pytest.approx(found.max_abs_error_mm[case.name][axis], rel=1e-6)
-            # ... the report's numbers, to their three digits ...
-            assert error == pytest.approx(PAPER_LEVEL_ERRORS_MM[case.name][axis], rel=5e-3)
+            # ... the run's numbers, to 1e-9 (the run is deterministic), and the report's,
+            # to their three digits ...
+            assert error == pytest.approx(PAPER_LEVEL_RUN_ERRORS_MM[case.name][axis], rel=1e-9)
+            assert float(f"{error:.3g}") == PAPER_LEVEL_ERRORS_MM[case.name][axis]
             # ... and at or below the paper's
             assert error <= paper.STATED_ERRORS_MM[case.name][axis]
     assert found.peak_torque_nm is not None and math.isfinite(found.peak_torque_nm)

@@ -1,8 +1,9 @@
 """MuJoCo against the bond-graph reference (`vlctrl validate`).
 
 The matrix below runs 0.2 s of each combination to stay within the suite's
-time; one full 2 s closed loop is checked here, tests/test_headline_numbers.py
-pins the README's 2 s figure, and bench/bondgraph_timing.py and
+time; tests/test_headline_numbers.py pins the README's 2 s figure (the horizontal
+closed loop under Table III's gains) to 1e-9, a 2 s vertical closed loop under the
+tuned gains is checked here with VLCTRL_SLOW=1, and bench/bondgraph_timing.py and
 docs/validation.md have the full 2 s matrix.
 
 The bounds sit within about 100 times the agreement measured on 0.2 s
@@ -89,6 +90,7 @@ def test_exact_reference_tracks_mujoco(
     assert np.max(np.abs(result.mujoco.q - result.mujoco.q[0])) > 1e-2
 
 
+@pytest.mark.slow  # quick twins: the matrix above and test_headline_numbers' 2 s pin
 def test_two_seconds_of_the_closed_loop_stay_within_the_bounds() -> None:
     # Measured 3.5e-10 m and 1.3e-8 rad (the joint deviation grows over the run, from
     # 6.6e-10 rad at 0.2 s): bounds 29 and 7.6 times those.

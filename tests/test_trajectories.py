@@ -167,19 +167,19 @@ def test_csv_with_velocity_columns_and_no_header(tmp_path: Path) -> None:
     [
         ("t,x,y\n0,0,0\n1,0,0\n", "at least 4 rows"),
         ("t,x,y\n0,0,0\n1,0,0\n1,0,0\n2,0,0\n", "not increasing at data row 3"),
-        ("t,x,y\n0,0,0\n1,a,0\n2,0,0\n3,0,0\n", "row 2: not a number"),
+        ("t,x,y\n0,0,0\n1,a,0\n2,0,0\n3,0,0\n", "data row 2, column x: not a number"),
         ("t,x\n0,0\n1,0\n2,0\n3,0\n", "the header must be t,x,y"),
         ("t,x,y\n0,0,0\n1,0,nan\n2,0,0\n3,0,0\n", "NaN"),
         ("t,x,y\n1,0,0\n2,0,0\n3,0,0\n4,0,0\n", "must start at 0"),
         ("", "is empty"),
-        ("t,x,y,vx,vz\n0,0,0,0,0\n1,0,0,0,0\n2,0,0,0,0\n3,0,0,0,0\n", "got t,x,y,vx,vz"),
+        ("t,x,y,vx,vz\n0,0,0,0,0\n1,0,0,0,0\n2,0,0,0,0\n3,0,0,0,0\n", "the header must be t,x,y or t,x,y,vx,vy"),
         ("t,x,y,vx\n0,0,0,0\n1,0,0,0\n2,0,0,0\n3,0,0,0\n", "the header must be t,x,y"),
-        ("x,t,y\n0,0,0\n1,1,0\n2,2,0\n3,3,0\n", "got x,t,y"),
+        ("x,t,y\n0,0,0\n1,1,0\n2,2,0\n3,3,0\n", "the header must be t,x,y or t,x,y,vx,vy"),
         ("t,x,y\n0,0,0\n1,0\n2,0,0\n3,0,0\n", "data row 2: expected 3 values, got 2"),
         ("0,0,0\n1,0,0\n1.5,0,0\n1.2,0,0\n2,0,0\n", "not increasing at data row 4"),
         ("t,x,y\n\n , ,\n", "needs at least 4 rows, has 0"),
         ("0\n1\n2\n3\n", "has 1 columns and no header; expected 3"),
-        ("t,0,0\n0,0,0\n1,0,0\n2,0,0\n3,0,0\n", "got t,0,0"),
+        ("t,0,0\n0,0,0\n1,0,0\n2,0,0\n3,0,0\n", "the header must be t,x,y or t,x,y,vx,vy"),
     ],
 )
 def test_bad_csv_files_are_refused_with_a_reason(

@@ -172,7 +172,10 @@ def test_csv_with_velocity_columns_and_no_header(tmp_path: Path) -> None:
         ("t,x,y\n0,0,0\n1,0,nan\n2,0,0\n3,0,0\n", "NaN"),
         ("t,x,y\n1,0,0\n2,0,0\n3,0,0\n4,0,0\n", "must start at 0"),
         ("", "is empty"),
-        ("t,x,y,vx,vz\n0,0,0,0,0\n1,0,0,0,0\n2,0,0,0,0\n3,0,0,0,0\n", "the header must be t,x,y or t,x,y,vx,vy"),
+        (
+            "t,x,y,vx,vz\n0,0,0,0,0\n1,0,0,0,0\n2,0,0,0,0\n3,0,0,0,0\n",
+            "the header must be t,x,y or t,x,y,vx,vy",
+        ),
         ("t,x,y,vx\n0,0,0,0\n1,0,0,0\n2,0,0,0\n3,0,0,0\n", "the header must be t,x,y"),
         ("x,t,y\n0,0,0\n1,1,0\n2,2,0\n3,3,0\n", "the header must be t,x,y or t,x,y,vx,vy"),
         ("t,x,y\n0,0,0\n1,0\n2,0,0\n3,0,0\n", "data row 2: expected 3 values, got 2"),

@@ -30,7 +30,7 @@ dt = 1e-4 s, the default RK4 integrator unless a row says otherwise):
   noise, torque limit, delay, friction, push), single run [us/step] and
   batched, each as a ratio to the nominal digital run measured in turn;
 - ``controller``: the virtual-link law's own cost per step for N = 3, 5, 10,
-  20, 50 links, the compiled kernel (`vlctrl.control.kernels.tip_pi_law`, called in
+  20, 50 links, the compiled kernel (`vlctrl.control.kernels.tip_pi_step`, called in
   a numba loop) and the numpy law (`TipPIController.torques` for one
   arm);
 - ``bond-graph reference``: `vlctrl.bondgraph_ref.simulate_reference`'s wall
@@ -65,7 +65,7 @@ import numba
 import numpy as np
 
 from vlctrl.arm.model import initial_qpos, reset_to_initial
-from vlctrl.control.kernels import tip_pi_law
+from vlctrl.control.pointers import call_law
 from vlctrl.control.tip_pi import TipPIController
 from vlctrl.results.outputs import atomic_write_json
 from vlctrl.results.records import versions
@@ -328,10 +328,15 @@ def sweep_arm_steps_per_s(scenarios: list[Scenario], workers: int) -> float:
     return sum(s.sim.steps for s in scenarios) / elapsed
 
 
-@numba.njit  # not cached: numba's cache would not see a change in tip_pi_law, which it inlines
-def _law_loop(params, state, v_ref, q, qd, tau, diag, calls):  # pragma: no cover - timing only
+@numba.njit  # not cached: the law is called through its address, as the loops call it
+def _law_loop(kernel, arrays, calls):  # pragma: no cover - timing only
+    params, state, v_ref, seen, tau, diag = arrays
+    arguments = (
+        params.ctypes.data, state.ctypes.data, v_ref.ctypes.data, seen.ctypes.data,
+        tau.shape[0], tau.ctypes.data, diag.ctypes.data, diag.shape[0], 0, 0, 0,
+    )  # fmt: skip
     for _ in range(calls):
-        tip_pi_law(params, state, v_ref, q, qd, tau, diag)
+        call_law(kernel, arguments)
 
 
 def controller_costs(links: int, repeats: int) -> tuple[float, float]:
@@ -345,12 +350,13 @@ def controller_costs(links: int, repeats: int) -> tuple[float, float]:
     law = controller.compiled()
     assert law is not None
     tau, diag, v_ref = np.zeros(links), np.zeros(law.diagnostics_size), np.array([0.1, 0.0])
+    arrays = (law.params, law.state, v_ref, np.concatenate([q, qd]), tau, diag)
     calls = 100_000
-    _law_loop(law.params, law.state, v_ref, q, qd, tau, diag, 1)
+    _law_loop(law.kernel, arrays, 1)
 
     def kernel() -> float:
         start = time.perf_counter()
-        _law_loop(law.params, law.state, v_ref, q, qd, tau, diag, calls)
+        _law_loop(law.kernel, arrays, calls)
         return (time.perf_counter() - start) / calls * 1e6
 
     def numpy_law() -> float:

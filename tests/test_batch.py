@@ -294,7 +294,7 @@ def test_arms_on_one_path_share_its_evaluation_and_others_do_not() -> None:
 def test_a_shards_warm_up_compiles_what_its_run_calls(arms: int) -> None:
     """Batch timings exclude numba's compilation: `warm_up` passes the arrays `run` passes
     (steps-first records, the tip record), so the run needs no new compiled signature."""
-    from vlctrl.sim.compiled import run_law_rows
+    from vlctrl.sim.compiled import step_rows
 
     prepared = [
         prepare(short_scenario(sim={"duration": 0.002, "window": [0.0]})) for _ in range(arms)
@@ -303,6 +303,6 @@ def test_a_shards_warm_up_compiles_what_its_run_calls(arms: int) -> None:
     shard = _Shard(prepared, [law for law in laws if law is not None])
     assert shard.tip_rec is not None
     shard.warm_up()
-    compiled = set(run_law_rows.signatures)
+    compiled = set(step_rows.signatures)
     shard.run()
-    assert set(run_law_rows.signatures) == compiled
+    assert set(step_rows.signatures) == compiled

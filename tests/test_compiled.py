@@ -18,16 +18,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vlctrl.arm.kinematics import tip_jacobian, tip_velocity
-from vlctrl.control.kernels import tip_pi_law
 from vlctrl.control.null_space import Posture, null_space_posture_torque
 from vlctrl.control.pi import DiscretePI
 from vlctrl.control.tip_pi import JacobianTransposeMap, TipPIController, TorqueMap
 from vlctrl.controller import VirtualLinkMap, virtual_link_torques
 from vlctrl.references.trajectories import make_trajectory
 from vlctrl.sim.batch import _Shard, run_batch
-from vlctrl.sim.compiled import _cell, _row, _span
 from vlctrl.sim.loop import compiled_loop_enabled, run_closed_loop
 from vlctrl.sim.runner import prepare
+from vlctrl.sim.step import cell, row
 
 
 def test_the_compiled_loop_is_available_here() -> None:
@@ -62,16 +61,18 @@ def test_kernel_torques_equal_the_numpy_law(seed: int) -> None:
             controller.reset(q, qd)
             controller._integral = integral.copy()
             expected = controller.torques(t, q, qd)
-            law = controller.compiled()
+            controller._integral = integral.copy()
+            law = controller.compiled()  # continues from the controller's integral
             assert law is not None
-            law.state[:2] = integral
-            tau, diag = np.zeros(n), np.zeros(law.diagnostics_size)
-            tip_pi_law(law.params, law.state, v_ref, q, qd, tau, diag)
+            first = law.step(v_ref, q, qd)
+            tau, named = first.tau, law.split_diagnostics(first.diagnostics)
             scale = np.max(np.abs(expected)) + 1e-300
             np.testing.assert_allclose(tau, expected, rtol=1e-9, atol=1e-12 * scale)
-            np.testing.assert_allclose(diag[:2], force, rtol=1e-12)
-            np.testing.assert_allclose(law.state[:2], integral + pi.dt * error, rtol=1e-12)
-            np.testing.assert_allclose(law.state[2:4], error, rtol=1e-12)
+            np.testing.assert_allclose(named["force"], force, rtol=1e-12)
+            np.testing.assert_allclose(named["integral"], integral, rtol=1e-15)
+            # the next step starts from the integral advanced by dt * error
+            second = law.split_diagnostics(law.step(v_ref, q, qd).diagnostics)
+            np.testing.assert_allclose(second["integral"], integral + pi.dt * error, rtol=1e-12)
             # the numpy law's parts, written independently of the controller class
             by_hand = (
                 virtual_link_torques(lengths, q, force, torque_map.split)
@@ -119,16 +120,16 @@ def test_batches_of_tip_pi_controllers_run_compiled() -> None:
 
 @numba.njit
 def _cells_of(a, b, j, out):  # pragma: no cover - compiled
-    cell = _cell(a, b, j)
-    for i in range(cell.shape[0]):
-        out[i] = cell[i]
-    cell[0] = -1.0  # a view: writes reach the array
+    view = cell(a, b, j)
+    for i in range(view.shape[0]):
+        out[i] = view[i]
+    view[0] = -1.0  # a view: writes reach the array
 
 
 @numba.njit
-def _rows_and_spans_of(a, b, start, size, out):  # pragma: no cover - compiled
-    part = _span(_row(a, b), start, size)
-    for i in range(size):
+def _rows_of(a, b, out):  # pragma: no cover - compiled
+    part = row(a, b)
+    for i in range(part.shape[0]):
         out[i] = part[i]
 
 
@@ -143,7 +144,7 @@ def _rows_and_spans_of(a, b, start, size, out):  # pragma: no cover - compiled
 def test_the_loops_row_views_are_numpys_rows(
     arms: int, rows: int, width: int, steps_first: bool, data: st.DataObject
 ) -> None:
-    """`_row`, `_cell` and `_span` (views without a reference count) index as numpy does,
+    """`row` and `cell` (views without a reference count) index as numpy does,
     in both layouts the loop is given: arms first (a single run) and steps first (a batch)."""
     memory = np.arange(float(arms * rows * width))
     a = (
@@ -159,11 +160,9 @@ def test_the_loops_row_views_are_numpys_rows(
     np.testing.assert_array_equal(out, expected)
     assert a[b, j, 0] == -1.0
     flat = np.ascontiguousarray(a[:, j])  # (arms, width), C
-    start = data.draw(st.integers(0, width - 1))
-    size = data.draw(st.integers(1, width - start))
-    out = np.zeros(size)
-    _rows_and_spans_of(flat, b, start, size, out)
-    np.testing.assert_array_equal(out, flat[b, start : start + size])
+    out = np.zeros(width)
+    _rows_of(flat, b, out)
+    np.testing.assert_array_equal(out, flat[b])
 
 
 def test_the_compiled_loop_refuses_records_whose_rows_are_not_contiguous() -> None:
@@ -175,5 +174,12 @@ def test_the_compiled_loop_refuses_records_whose_rows_are_not_contiguous() -> No
     strided = np.zeros((1, shard.tau_rec.shape[1], 6))[:, :, ::2]  # every other float
     with pytest.raises(ValueError, match="last axis contiguous"):
         shard.arms.run_rows(
-            0, 1, shard.times, shard.v_ref, shard.q_rec, shard.qd_rec, strided, shard.diag
+            first=0,
+            last=1,
+            t=shard.times,
+            q=shard.q_rec,
+            qd=shard.qd_rec,
+            tau=strided,
+            v_ref=shard.v_ref,
+            diag=shard.diag,
         )

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from vlctrl.arm.kinematics import joint_positions, tip_jacobian, tip_velocity
-from vlctrl.controller import (
+from vlctrl.control.virtual_link import (
     _chord_arm,
     _reduce_arrays,
     virtual_angle_jacobian,

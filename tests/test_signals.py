@@ -312,7 +312,7 @@ def test_a_signal_while_numba_compiles_is_held_until_the_compiled_call_returns(
     from vlctrl.sim import compiled, loop
     from vlctrl.sim.runner import prepare, run_prepared
 
-    original = compiled.run_law_rows
+    original = compiled.step_rows
     calls = {"n": 0, "raised_inside": False}
 
     def compiling(*args: Any) -> Any:
@@ -325,7 +325,7 @@ def test_a_signal_while_numba_compiles_is_held_until_the_compiled_call_returns(
                 raise
         return original(*args)
 
-    monkeypatch.setattr(compiled, "run_law_rows", compiling)
+    monkeypatch.setattr(compiled, "step_rows", compiling)
     prepared = prepare(short_scenario(sim={"duration": 0.3, "window": [0.1]}))
     with interrupts.handle_signals(), pytest.raises(KeyboardInterrupt):
         run_prepared(prepared, recorders=[_EveryRow()])

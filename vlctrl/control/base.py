@@ -3,8 +3,8 @@
 `Controller` is the one interface every controller implements (the paper's,
 the baselines, and a user's own): `reset`, then `torques` each control step.
 `ControllerContext` is what a registered factory receives to build one.
-`CompiledLaw` is the optional compiled twin of a controller's law that the
-compiled loops (`vlctrl.sim.compiled`) run without returning to Python.
+`Controller.compiled` may give the controller's law as a `vlctrl.control.law.Law`,
+which the compiled loops (`vlctrl.sim.step`) run without returning to Python.
 """
 
 from __future__ import annotations
@@ -16,6 +16,8 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
+from vlctrl.control.law import Law
+
 if TYPE_CHECKING:
     import mujoco
 
@@ -24,36 +26,9 @@ if TYPE_CHECKING:
 
 __all__ = ["CompiledLaw", "Controller", "ControllerContext", "FloatArray"]
 
+CompiledLaw = Law  # the name a controller's `compiled` returns
+
 FloatArray = NDArray[np.float64]
-
-
-@dataclass(frozen=True)
-class CompiledLaw:
-    """A control law the compiled loops can run: `vlctrl.control.kernels.tip_pi_law`'s arrays.
-
-    Attributes:
-        params: The law's constants, float64 (layout in `vlctrl.control.kernels`).
-        state: Its mutable state, float64.
-        diagnostics: (name, size) of each diagnostic in a step's row, in order.
-    """
-
-    params: FloatArray
-    state: FloatArray
-    diagnostics: tuple[tuple[str, int], ...]
-
-    @property
-    def diagnostics_size(self) -> int:
-        """Length of one step's diagnostics row."""
-        return sum(size for _, size in self.diagnostics)
-
-    def split_diagnostics(self, row: FloatArray) -> dict[str, FloatArray]:
-        """Name the columns of a diagnostics row as the law laid them out."""
-        out: dict[str, FloatArray] = {}
-        start = 0
-        for name, size in self.diagnostics:
-            out[name] = row[..., start : start + size]
-            start += size
-        return out
 
 
 @dataclass(frozen=True)
@@ -121,8 +96,8 @@ class Controller(abc.ABC):
         """Take the continuous states z (as MuJoCo integrated them) before `torques` is asked."""
         raise NotImplementedError(f"{self.name} has no continuous-time states")
 
-    def compiled(self) -> CompiledLaw | None:
-        """The same law for the compiled loop (`vlctrl.sim.compiled`), or None if it has none.
+    def compiled(self) -> Law | None:
+        """The same law for the compiled loop (`vlctrl.sim.step`), or None if it has none.
 
         Called after `reset`; the returned state continues from the controller's.
         """

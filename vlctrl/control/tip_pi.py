@@ -13,58 +13,58 @@ torques [N m], a `TorqueMap`: the paper's virtual 2-link arm
 transpose (`JacobianTransposeMap`, eq. 6). A map owns every form of its
 maths: the readable numpy form (`TorqueMap.torques`), its linearisation
 (`TorqueMap.matrix`, d tau / dF, which the reproduction's loop analysis uses)
-and its compiled kernel (`TorqueMap.kernel`, run by the compiled loops through
-`vlctrl.control.kernels`). Single runs, batches, diagnostics and the analysis
-all go through the same map object.
+and its compiled law (`TorqueMap.kernel`, the ``cfunc`` the compiled loops
+call, built on `vlctrl.control.kernels.tip_pi_step`). Single runs, batches,
+diagnostics and the analysis all go through the same map object.
 """
 
 from __future__ import annotations
 
 import abc
+import importlib
 from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from vlctrl.arm.kinematics import tip_jacobian, tip_velocity
-from vlctrl.control.base import CompiledLaw, Controller, FloatArray
+from vlctrl.control.base import Controller, FloatArray
+from vlctrl.control.law import Law, kernel_address
 from vlctrl.control.null_space import Posture, null_space_posture_torque
 from vlctrl.control.pi import PI
 from vlctrl.references.trajectories import Trajectory
 
 __all__ = [
-    "JACOBIAN_TRANSPOSE_KERNEL",
     "PARAMS_HEADER",
     "STATE_HEADER",
-    "VIRTUAL_LINK_KERNEL",
     "JacobianTransposeMap",
     "TipPIController",
     "TorqueMap",
     "tip_pi_compiled_law",
 ]
 
-# Which compiled torque map a map's kernel is (`vlctrl.control.kernels.tip_pi_law`). A loop
-# specialised on a kernel function passed in is recompiled by numba in every process (its
-# cache keys on the function object), so the compiled law branches on this instead; only
-# the map classes below and the kernels module use it.
-VIRTUAL_LINK_KERNEL = 0
-JACOBIAN_TRANSPOSE_KERNEL = 1
-
-# The layouts of `vlctrl.control.kernels.tip_pi_law`'s arrays (its docstring has them).
-PARAMS_HEADER = 7  # kernel, split, d, g, step, Kn, Dn; then lengths and the posture target
-STATE_HEADER = 4  # integral (2), last error (2); then the joint-position scratch
+# The layouts of the tip-PI law's arrays (`vlctrl.control.kernels` has them); only this
+# module and the kernels read them.
+PARAMS_HEADER = 6  # map constants' count, d, g, step, Kn, Dn; then lengths, posture, map's
+STATE_HEADER = 4  # integral (2), last error (2); then the joint positions
 _BASE_DIAGNOSTICS = (("force", 2), ("integral", 2))
 
 
 class TorqueMap(abc.ABC):
     """How a tip-PI controller turns the tip effort F [N] into joint torques [N m].
 
+    A map's compiled law is `kernel`: its tip-PI law (a ``cfunc``, see
+    `vlctrl.control.kernels`), or ``"module:attribute"`` naming one, imported
+    when a run asks for it (numba is loaded only then); None: the map has none,
+    and its controllers run in Python. `kernel_params` are the constants the
+    map's kernel reads.
+
     Args:
         lengths: Link lengths [m], ``(N,)``.
     """
 
     name: ClassVar[str]
-    kernel: ClassVar[int]
+    kernel: ClassVar[object] = None
     diagnostic_sizes: ClassVar[tuple[tuple[str, int], ...]] = ()
 
     def __init__(self, lengths: ArrayLike) -> None:
@@ -74,6 +74,18 @@ class TorqueMap(abc.ABC):
     def split(self) -> int:
         """Real links in the first of the two virtual links (1 where it does not apply)."""
         return 1
+
+    def kernel_params(self) -> FloatArray:
+        """The constants the map's kernel reads (its ``map_params``), float64."""
+        return np.zeros(0)
+
+    def compiled_law(self) -> Any:
+        """The map's tip-PI law as a cfunc (`kernel`, imported if named), or None."""
+        kernel = type(self).kernel
+        if isinstance(kernel, str):
+            module, _, attribute = kernel.partition(":")
+            kernel = getattr(importlib.import_module(module), attribute)
+        return kernel
 
     @abc.abstractmethod
     def torques(self, q: ArrayLike, force: ArrayLike) -> FloatArray:
@@ -105,7 +117,7 @@ class JacobianTransposeMap(TorqueMap):
     """
 
     name: ClassVar[str] = "J^T"
-    kernel: ClassVar[int] = JACOBIAN_TRANSPOSE_KERNEL
+    kernel: ClassVar[object] = "vlctrl.control.kernels:jacobian_transpose_law"
 
     def torques(self, q: ArrayLike, force: ArrayLike) -> FloatArray:
         jacobian = tip_jacobian(self.lengths, q)
@@ -201,19 +213,19 @@ class TipPIController(Controller):
             out["posture_damping"] = self.posture.damping
         return out
 
-    def compiled(self) -> CompiledLaw | None:
-        if self._integral.shape != (2,):
-            return None  # a stacked batch of arms runs the numpy law
+    def compiled(self) -> Law | None:
+        if self._integral.shape != (2,) or self.torque_map.kernel is None:
+            return None  # a stacked batch of arms, or a map without a kernel: the numpy law
         return tip_pi_compiled_law(self.torque_map, self.pi, self.posture, self._integral)
 
 
 def tip_pi_compiled_law(
     torque_map: TorqueMap, pi: PI, posture: Posture | None, integral: FloatArray
-) -> CompiledLaw:
-    """The arrays `vlctrl.control.kernels.tip_pi_law` runs for one arm, from its map, PI, posture.
+) -> Law:
+    """One arm's tip-PI law from its map, PI and posture (layouts: `vlctrl.control.kernels`).
 
     Args:
-        torque_map: The controller's map (its kernel id, split and lengths).
+        torque_map: The controller's map (its compiled law, constants and lengths).
         pi: Its PI (direct and integral gains, integral step).
         posture: Its null-space posture term, or None.
         integral: The PI's integral state to continue from [m], ``(2,)``.
@@ -222,20 +234,24 @@ def tip_pi_compiled_law(
     n = lengths.shape[0]
     stiffness, damping = (posture.stiffness, posture.damping) if posture else (0.0, 0.0)
     target = posture.target if posture else np.zeros(n)
+    map_params = np.asarray(torque_map.kernel_params(), dtype=float).reshape(-1)
     header = [
-        torque_map.kernel,
-        torque_map.split,
+        map_params.shape[0],
         pi.direct,
         pi.integral_gain,
         pi.integral_step,
         stiffness,
         damping,
     ]
-    params = np.concatenate([np.asarray(header, dtype=float), lengths, target])
+    params = np.concatenate([np.asarray(header, dtype=float), lengths, target, map_params])
     state = np.zeros(STATE_HEADER + 2 * (n + 1))
     state[:2] = integral
-    return CompiledLaw(
+    return Law(
         params=params,
         state=state,
+        kernel=kernel_address(torque_map.compiled_law()),
         diagnostics=_BASE_DIAGNOSTICS + torque_map.diagnostic_sizes,
+        link_lengths=lengths.copy(),
+        tip_dim=2,
+        continuous_states=2 if pi.continuous else 0,
     )

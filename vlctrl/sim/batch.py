@@ -12,7 +12,7 @@ and every stage of the step works on each arm's joints alone
 Controllers:
 
 - the tip-PI laws (those offering `Controller.compiled`) run in the compiled
-  loop over the arms between MuJoCo steps (`vlctrl.sim.compiled.run_law_rows`,
+  loop over the arms between MuJoCo steps (`vlctrl.sim.compiled.step_rows`,
   the loop single runs use), the whole chunk in compiled code that calls
   ``mj_step`` by symbol without the GIL, so the shards of a batch (one
   combined model each) step on separate threads;
@@ -56,8 +56,8 @@ from numpy.typing import NDArray
 
 from vlctrl.arm.kinematics import tip_position
 from vlctrl.arm.model import MJ_MAXVAL, initial_qpos
-from vlctrl.control.base import CompiledLaw, Controller
-from vlctrl.control.tip_pi import PARAMS_HEADER
+from vlctrl.control.base import Controller
+from vlctrl.control.law import Law
 from vlctrl.errors import ConfigError
 from vlctrl.results.metrics import CHUNK_STEPS, Metrics, MetricsAccumulator
 from vlctrl.scenario.specs import Scenario
@@ -206,7 +206,7 @@ class _Shard:
     an arm's numbers do not depend on which shard it is in.
     """
 
-    def __init__(self, prepared: Sequence[Prepared], laws: Sequence[CompiledLaw] | None) -> None:
+    def __init__(self, prepared: Sequence[Prepared], laws: Sequence[Law] | None) -> None:
         self.prepared = prepared
         first = prepared[0].scenario
         arms = len(prepared)
@@ -235,6 +235,7 @@ class _Shard:
             stacked=stacked,
             references=[p.reference for p in prepared],
             conditions=[p.scenario.conditions for p in prepared],
+            lengths=self.lengths[:, 0],
         )
         self.stop_step = np.full(arms, self.steps, dtype=np.int64)
         self.scores = MetricsAccumulator(
@@ -254,15 +255,16 @@ class _Shard:
         self.tau_rec = _steps_first(arms, chunk, links)
         # Nothing reads a batch's diagnostics: the laws write none (a row for the loop's type).
         self.diag = None if laws is None else np.zeros((arms, 1, laws[0].diagnostics_size))
-        self.v_ref = _steps_first(arms, chunk, 2)
+        width = 2 if laws is None else laws[0].tip_dim
+        self.v_ref = _steps_first(arms, chunk, width)
         # The tip positions the compiled loop records for the scores, if its laws' lengths are
         # the arms' (they are each arm's own); otherwise numpy's `tip_position` of q_rec.
         self.tip_rec: FloatArray | None = None
         if laws is not None and all(
-            np.array_equal(law.params[PARAMS_HEADER : PARAMS_HEADER + links], lengths)
+            np.array_equal(law.link_lengths, lengths)
             for law, lengths in zip(laws, self.lengths[:, 0], strict=True)
         ):
-            self.tip_rec = _steps_first(arms, chunk, 2)
+            self.tip_rec = _steps_first(arms, chunk, width)
         # Arms whose references give the same numbers (a sweep's gains on one path) share
         # their evaluation: each distinct reference is evaluated once per chunk.
         groups: dict[object, list[int]] = {}
@@ -305,8 +307,8 @@ class _Shard:
         done = 0
         while done < rows:
             done, warned = self.arms.run_rows(
-                done, rows, t, self.v_ref, self.q_rec, self.qd_rec, self.tau_rec, self.diag, first,
-                tip_rec=self.tip_rec,
+                first=done, last=rows, t=t, q=self.q_rec, qd=self.qd_rec, tau=self.tau_rec,
+                v_ref=self.v_ref, diag=self.diag, tip=self.tip_rec, row0=first,
             )  # fmt: skip
             if warned:
                 self.on_warning(done - 1)
@@ -316,8 +318,9 @@ class _Shard:
     def warm_up(self) -> None:
         """Compile (or load from numba's cache) the compiled loop, so that timings exclude it."""
         if self.arms.laws is not None:  # the arrays `run_rows` passes: the same compiled types
-            self.arms.run_rows(0, 0, self.times, self.v_ref, self.q_rec, self.qd_rec,
-                               self.tau_rec, self.diag, tip_rec=self.tip_rec)  # fmt: skip
+            self.arms.run_rows(first=0, last=0, t=self.times,
+                               q=self.q_rec, qd=self.qd_rec, tau=self.tau_rec, v_ref=self.v_ref,
+                               diag=self.diag, tip=self.tip_rec)  # fmt: skip
 
     def on_warning(self, row: int) -> None:
         """MuJoCo warned in ``row``: the arm to blame is redone alone.
@@ -434,7 +437,7 @@ def run_batch(
         return [by_arm[b] for b in range(len(prepared))]
     use_laws = (
         len(fast) == len(prepared)
-        and len({law.params.shape for law in fast}) == 1
+        and len({law.layout for law in fast}) == 1
         and compiled_loop_enabled()
     )
     parts = np.array_split(np.arange(len(prepared)), max(1, min(threads, len(prepared))))

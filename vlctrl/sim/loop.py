@@ -6,7 +6,7 @@ scenario's own model) or many (a batch, side by side in one combined model,
 active arm's controller gives its torques, which are held over the step
 (zero-order hold, as a digital controller's would be) while MuJoCo takes
 ``substeps`` steps. The law runs either compiled (`vlctrl.sim.compiled`, when
-every arm's controller offers a `vlctrl.control.base.CompiledLaw`) or as the
+every arm's controller offers a `vlctrl.control.law.Law`) or as the
 controllers' numpy ``torques`` between ``mj_step`` calls; the two give the
 same numbers, and the recording says which ran.
 
@@ -46,9 +46,11 @@ from numpy.typing import NDArray
 
 from vlctrl import interrupts
 from vlctrl.arm.model import MJ_MAXVAL, reset_to_initial
-from vlctrl.control.base import CompiledLaw, Controller
+from vlctrl.control.base import Controller
+from vlctrl.control.law import Law
 from vlctrl.references.trajectories import Trajectory
 from vlctrl.scenario.specs import Conditions
+from vlctrl.sim.arrays import ArmArrays, ConditionArrays, LawArrays, RecordArrays, RowSpan
 from vlctrl.sim.disturbances import NoiseSource, push_table, tip_bodies, torque_limits
 from vlctrl.sim.recording import (
     ListRecorder,
@@ -131,6 +133,8 @@ class ArmSet:
         references: Each arm's reference, for the compiled continuous PI, which
             needs the reference velocity at every RK4 stage.
         conditions: Each arm's conditions (nominal if empty).
+        lengths: Each arm's link lengths [m], ``(B, N)``, for the tips the compiled
+            loop records (default: its law's).
     """
 
     def __init__(
@@ -139,12 +143,13 @@ class ArmSet:
         data: mujoco.MjData,
         controllers: Sequence[Controller],
         *,
-        laws: Sequence[CompiledLaw] | None = None,
+        laws: Sequence[Law] | None = None,
         substeps: int = 1,
         isolate: bool = False,
         stacked: Controller | None = None,
         references: Sequence[Trajectory] = (),
         conditions: Sequence[Conditions] = (),
+        lengths: NDArray[np.float64] | None = None,
     ) -> None:
         self.model = model
         self.data = data
@@ -163,39 +168,95 @@ class ArmSet:
         self.stop_row = np.zeros(arms, dtype=np.int64)
         self.redo = np.zeros(arms, dtype=np.bool_)
         self.laws = laws
-        if laws is not None:
-            self.params = np.stack([law.params for law in laws])
-            self.state = np.stack([law.state for law in laws])
         self._set_conditions(list(conditions) or [Conditions()] * arms)
         states = {c.continuous_states for c in controllers}
-        if len(states) != 1 or states - {0, 2}:
-            raise ValueError(f"arms of one set must all have 0 or 2 continuous states: {states}")
-        self.continuous = states == {2}
+        if len(states) != 1:
+            raise ValueError(f"arms of one set must all have as many continuous states: {states}")
+        (integrators,) = states
+        self.continuous = integrators > 0
         self.act = data.act.reshape(arms, -1) if self.continuous else np.zeros((arms, 0))
+        if self.act.shape[1] != integrators:
+            raise ValueError(f"the model has {self.act.shape[1]} activations per arm for "
+                             f"controllers with {integrators} continuous states")  # fmt: skip
         self.references = references
         self.context: Any = None  # the compiled callback's CallbackContext
         self._no_context = np.zeros(0)
-        self._no_tips = np.zeros((arms, 0, 2))
         if self.continuous and self.delays.any():
             raise ValueError("a delay needs a sampled controller, not the continuous PI")
-        if self.continuous and laws is not None:
+        self.tip_dim = 2  # a Python controller's reference, for `seen_state`'s callers
+        if laws is not None:
+            self._set_laws(laws, lengths, references)
+
+    def _set_laws(
+        self,
+        laws: Sequence[Law],
+        lengths: NDArray[np.float64] | None,
+        references: Sequence[Trajectory],
+    ) -> None:
+        """The compiled loop's records of the arms and their laws, checked once here."""
+        arms, links = self.arms, self.links
+        if len(laws) != arms:
+            raise ValueError(f"{len(laws)} laws for {arms} arms")
+        if len({law.layout for law in laws}) != 1:
+            raise ValueError("the laws of one set must share their layout (Law.layout)")
+        first = laws[0]
+        if first.continuous_states != self.act.shape[1]:
+            raise ValueError(
+                f"the laws have {first.continuous_states} continuous states, "
+                f"the controllers {self.act.shape[1]}"
+            )
+        own = np.stack([law.link_lengths for law in laws])
+        self.lengths = own if lengths is None else _checked("lengths", lengths, (arms, links))
+        self.tip_dim = first.tip_dim
+        self.law_arrays = LawArrays(
+            params=np.stack([law.params for law in laws]),
+            state=np.stack([law.state for law in laws]),
+            kernels=np.array([law.kernel for law in laws], dtype=np.int64),
+            own_tip=np.array(
+                [np.array_equal(a, b) for a, b in zip(own, self.lengths, strict=True)]
+            ),
+        )
+        self.arm_arrays = ArmArrays(
+            qpos=self.qpos,
+            qvel=self.qvel,
+            ctrl=self.ctrl,
+            act=self.act,
+            initial=self.initial,
+            active=self.active,
+            stop_row=self.stop_row,
+            redo=self.redo,
+            warnings=self.warnings,
+            lengths=self.lengths,
+        )
+        self._no_tips = np.zeros((arms, 0, self.tip_dim))
+        self._no_diag = np.zeros((arms, 1, max(first.diagnostics_size, 1)))
+        if self.continuous:
             from vlctrl.sim.compiled import CallbackContext  # numba: compiled loop only
 
             if len(references) != arms:
                 raise ValueError("the compiled continuous PI needs every arm's reference")
             self.context = CallbackContext(
-                data,
-                self.params,
-                self.state,
-                self.qpos,
-                self.qvel,
-                self.act,
-                self.ctrl,
-                self.active,
-                laws[0].diagnostics_size,
-                substeps,
-                float(model.opt.timestep),
+                self.data,
+                arm=self.arm_arrays,
+                conditions=self._conditions(self._noise(0, 0)),
+                laws=self.law_arrays,
+                tip_dim=self.tip_dim,
+                substeps=self.substeps,
+                physics_dt=float(self.model.opt.timestep),
             )
+
+    def _conditions(self, noise: tuple[FloatArray, FloatArray]) -> ConditionArrays:
+        return ConditionArrays(
+            delays=self.delays,
+            history=self.history,
+            noise_q=noise[0],
+            noise_qd=noise[1],
+            seen=self.seen,
+            limits=self.limits,
+            pushes=self.pushes,
+            tip_body=self.tip_body,
+            xfrc=self.xfrc,
+        )
 
     def _set_conditions(self, conditions: list[Conditions]) -> None:
         arms, links = self.arms, self.links
@@ -226,88 +287,83 @@ class ArmSet:
 
     def run_rows(
         self,
+        *,
         first: int,
         last: int,
         t: FloatArray,
-        v_ref: FloatArray | None,
-        q_rec: FloatArray,
-        qd_rec: FloatArray,
-        tau_rec: FloatArray,
-        diag_rec: FloatArray | None,
+        q: FloatArray,
+        qd: FloatArray,
+        tau: FloatArray,
+        v_ref: FloatArray | None = None,
+        diag: FloatArray | None = None,
+        tip: FloatArray | None = None,
         row0: int = 0,
-        *,
         diag_every: int = 0,
-        tip_rec: FloatArray | None = None,
     ) -> tuple[int, bool]:
         """Step rows ``first``..``last``-1, recording each arm's state and torque.
 
         Args:
             first, last: Rows of the record arrays to fill.
-            t: Time of each row [s] (the Python loop's controllers are asked at it).
-            v_ref: Reference tip velocity per arm and row [m/s], ``(B, rows, 2)``,
-                for the compiled laws (None for the Python loop).
-            q_rec, qd_rec, tau_rec: Records, ``(B, rows, N)`` (any strides; for the
-                compiled loop, the last axis of tau_rec, v_ref, diag_rec and tip_rec
-                contiguous).
-            diag_rec: The compiled laws' diagnostics rows ``(B, rows, D)``.
+            t: Time of each row [s], ``(rows,)`` (the Python loop's controllers are asked at it).
+            q, qd, tau: Records, ``(B, rows, N)`` (any strides; for the compiled
+                loop, the last axis of tau, v_ref, diag and tip contiguous).
+            v_ref: Reference tip velocity per arm and row [m/s], ``(B, rows, T)``,
+                for the compiled laws (unused by the Python loop).
+            diag: The compiled laws' diagnostics rows ``(B, rows, D)``, or None.
+            tip: For the compiled loop, each arm's tip position at every
+                recorded row [m], ``(B, rows, T)`` (as `tip_position` gives it), or None.
             row0: The run's step of row 0 of these arrays (a batch's chunk start).
             diag_every: The compiled laws write their diagnostics only in the rows
                 that are a multiple of it (the rows a recorder reads); 0: in none.
-            tip_rec: For the compiled loop, each arm's tip position at every
-                recorded row [m], ``(B, rows, 2)`` (as `tip_position` gives it), or None.
 
         Returns:
-            ``(rows done, warned)``: see `vlctrl.sim.compiled.run_law_rows`.
+            ``(rows done, warned)``: see `vlctrl.sim.compiled.step_rows`.
         """
         noise = self._noise(row0 + first, max(last - first, 0))
         if self.laws is None:
-            return self._run_python_rows(first, last, t, q_rec, qd_rec, tau_rec, row0, noise)
-        from vlctrl.sim.compiled import run_law_rows  # numba: only for the compiled loop
+            return self._run_python_rows(first, last, t, q, qd, tau, row0, noise)
+        from vlctrl.sim.compiled import step_rows  # numba: only for the compiled loop
 
-        for array in (v_ref, tau_rec, diag_rec, tip_rec):  # the loop reads their rows by address
-            if array is not None and array.shape[-1] > 1 and array.strides[-1] != array.itemsize:
-                raise ValueError("the compiled loop needs the records' last axis contiguous")
+        arms, links, width = self.arms, self.links, self.tip_dim
+        if v_ref is None:
+            raise ValueError("the compiled loop needs v_ref, the reference tip velocity")
+        records = RecordArrays(
+            t=t,
+            v_ref=_checked("v_ref", v_ref, (arms, -1, width), contiguous=True),
+            q=_checked("q", q, (arms, -1, links)),
+            qd=_checked("qd", qd, (arms, -1, links)),
+            tau=_checked("tau", tau, (arms, -1, links), contiguous=True),
+            diag=self._no_diag if diag is None else _checked("diag", diag, (arms, -1, -1), True),
+            tip=self._no_tips if tip is None else _checked("tip", tip, (arms, -1, width), True),
+            diag_every=int(diag_every) if diag is not None else 0,
+        )
+        short = [
+            name
+            for name in ("t", "v_ref", "q", "qd", "tau")
+            if getattr(records, name).shape[min(1, getattr(records, name).ndim - 1)] < last
+        ]
+        if short or (tip is not None and tip.shape[1] < last):
+            raise ValueError(f"rows up to {last} do not fit in {short or ['tip']}")  # fmt: skip
         if self.context is not None and last > first:
             self._stage_references(first, last, t)
             self.context.set_noise(first, *noise)
+        span = RowSpan(
+            first=int(first),
+            last=int(last),
+            row0=int(row0),
+            substeps=int(self.substeps),
+            isolate=bool(self.isolate),
+        )
         with _compiling():
-            done, warned = run_law_rows(
-                self.params,
-                self.state,
+            done, warned = step_rows(
                 self.model._address,
                 self.data._address,
-                self.qpos,
-                self.qvel,
-                self.ctrl,
-                self.warnings,
-                v_ref,
-                first,
-                last,
-                self.substeps,
-                self.active,
-                self.stop_row,
-                self.redo,
-                self.isolate,
-                self.initial,
-                q_rec,
-                qd_rec,
-                tau_rec,
-                diag_rec,
-                self.act,
+                self.arm_arrays,
+                self._conditions(noise),
+                records,
+                self.law_arrays,
+                span,
                 self._no_context if self.context is None else self.context.array,
-                t,
-                self.seen,
-                row0,
-                self.delays,
-                self.history,
-                noise[0],
-                noise[1],
-                self.limits,
-                self.pushes,
-                self.tip_body,
-                self.xfrc,
-                diag_every,
-                self._no_tips if tip_rec is None else tip_rec,
             )
         return int(done), bool(warned)
 
@@ -328,7 +384,7 @@ class ArmSet:
         half = float(self.model.opt.timestep) / 2
         stages = (last - first) * 2 * self.substeps + 1
         times = float(t[first]) + half * np.arange(stages)
-        table = np.zeros((self.arms, stages, 2))
+        table = np.zeros((self.arms, stages, self.tip_dim))
         for b, reference in enumerate(self.references):
             if self.active[b]:
                 table[b] = reference.velocity(times)
@@ -351,7 +407,7 @@ class ArmSet:
             q, qd = self.qpos[b] + self._stage_noise[0][b], self.qvel[b] + self._stage_noise[1][b]
             tau, rate = self.controllers[b].derivatives(t, q, qd, self.act[b])
             self.ctrl[b, :links] = np.clip(tau, -self.limits[b], self.limits[b])
-            self.ctrl[b, links : links + 2] = rate
+            self.ctrl[b, links : links + rate.shape[-1]] = rate
 
     def seen_state(self, step: int) -> tuple[FloatArray, FloatArray]:
         """What the controllers see at control step ``step``, before its row: ``(B, N)`` each.
@@ -368,7 +424,7 @@ class ArmSet:
     def _seen_state(
         self, b: int, step: int, noise: tuple[FloatArray, FloatArray], row: int
     ) -> tuple[FloatArray, FloatArray]:
-        """What arm b's controller sees at ``step`` (as `run_law_rows` builds it)."""
+        """What arm b's controller sees at ``step`` (as `vlctrl.sim.step.sense` builds it)."""
         links = self.links
         window = self.history.shape[1]
         if window > 1:
@@ -425,7 +481,7 @@ class ArmSet:
                     else:
                         q_seen, qd_seen = self._seen_state(b, row0 + j, noise, j - first)
                     tau_rec[b, j] = self.controllers[b].torques(time_j, q_seen, qd_seen)
-            # every arm's row at once, as `run_law_rows` judges each (inactive rows are unused)
+            # every arm's row at once, as `vlctrl.sim.step.actuate` judges each (inactive: unused)
             rows = tau_rec[:, j]
             finite = np.isfinite(rows.sum(axis=1))
             np.clip(rows, lowest, self.limits, out=rows)
@@ -606,7 +662,7 @@ def run_closed_loop(
 
 def _run(
     arms: ArmSet,
-    law: CompiledLaw | None,
+    law: Law | None,
     reference: Trajectory | None,
     steps: int,
     buffers: _Buffers,
@@ -618,7 +674,8 @@ def _run(
     v_ref = diag = None
     stride = math.gcd(*[r.every for r in recorders]) if recorders else MAX_ROWS
     if law is not None and reference is not None:
-        v_ref = np.ascontiguousarray(reference.velocity(buffers.t), dtype=float).reshape(1, -1, 2)
+        velocity = reference.velocity(buffers.t)
+        v_ref = np.ascontiguousarray(velocity, dtype=float).reshape(1, steps, law.tip_dim)
         diag = np.zeros((1, steps, law.diagnostics_size))
         # Return to Python at every recorder stride, and often enough for Ctrl-C to be felt.
         stride = min(stride, MAX_ROWS, max(1, MAX_PHYSICS_STEPS // arms.substeps))
@@ -629,7 +686,15 @@ def _run(
         if due and law is None:  # a controller's diagnostics are read right after their row
             last = first + 1
         done, warned = arms.run_rows(
-            first, last, buffers.t, v_ref, q_rec, qd_rec, tau_rec, diag, diag_every=stride
+            first=first,
+            last=last,
+            t=buffers.t,
+            q=q_rec,
+            qd=qd_rec,
+            tau=tau_rec,
+            v_ref=v_ref,
+            diag=diag,
+            diag_every=stride,
         )
         buffers.done = done
         if first < done and due:
@@ -645,6 +710,19 @@ def _run(
         if warned:
             return "diverged", divergence_reason("warning", float(buffers.t[done - 1]), warnings)
     return "completed", ""
+
+
+def _checked(
+    name: str, array: NDArray[Any], shape: tuple[int, ...], contiguous: bool = False
+) -> NDArray[Any]:
+    """``array`` if it has ``shape`` (-1: any size) and, if asked, its last axis contiguous."""
+    if array.ndim != len(shape) or any(
+        want not in (-1, have) for want, have in zip(shape, array.shape, strict=True)
+    ):
+        raise ValueError(f"{name} must have shape {shape} (-1: any), got {array.shape}")
+    if contiguous and array.shape[-1] > 1 and array.strides[-1] != array.itemsize:
+        raise ValueError(f"{name}: the compiled loop needs its last axis contiguous")
+    return array
 
 
 def _sample(buffers: _Buffers, k: int, diagnostics: dict[str, FloatArray]) -> Sample:

@@ -144,7 +144,12 @@ class ArmStepper:
         k = self.done
         with capture_mujoco_warnings() as warnings:
             done, warned = self.arms.run_rows(
-                k, k + 1, self.times, None, self.q[None], self.qd[None], self.tau[None], None
+                first=k,
+                last=k + 1,
+                t=self.times,
+                q=self.q[None],
+                qd=self.qd[None],
+                tau=self.tau[None],
             )
         self.done = done
         if not self.arms.active[0]:

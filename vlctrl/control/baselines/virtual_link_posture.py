@@ -28,7 +28,7 @@ from vlctrl.control.null_space import Posture
 from vlctrl.control.options import main_gains, resolved_options
 from vlctrl.control.pi import tip_pi_for
 from vlctrl.control.tip_pi import TipPIController
-from vlctrl.controller import VirtualLinkMap
+from vlctrl.control.virtual_link import VirtualLinkMap
 
 __all__ = ["DEFAULTS", "NAME", "virtual_link_posture"]
 

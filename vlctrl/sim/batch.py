@@ -255,7 +255,7 @@ class _Shard:
         self.tau_rec = _steps_first(arms, chunk, links)
         # Nothing reads a batch's diagnostics: the laws write none (a row for the loop's type).
         self.diag = None if laws is None else np.zeros((arms, 1, laws[0].diagnostics_size))
-        width = 2 if laws is None else laws[0].tip_dim
+        width = 0 if laws is None else laws[0].tip_dim  # (the Python loop reads no v_ref)
         self.v_ref = _steps_first(arms, chunk, width)
         # The tip positions the compiled loop records for the scores, if its laws' lengths are
         # the arms' (they are each arm's own); otherwise numpy's `tip_position` of q_rec.

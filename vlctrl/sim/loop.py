@@ -183,7 +183,7 @@ class ArmSet:
         self._no_context = np.zeros(0)
         if self.continuous and self.delays.any():
             raise ValueError("a delay needs a sampled controller, not the continuous PI")
-        self.tip_dim = 2  # a Python controller's reference, for `seen_state`'s callers
+        self.tip_dim = 0  # the laws' (`_set_laws`): the Python loop reads no reference
         if laws is not None:
             self._set_laws(laws, lengths, references)
 

@@ -187,14 +187,18 @@ def step_rows(model, data, arm, conditions, records, laws, span, context):  # pr
     seen_is_true = conditions.history.shape[1] == 1 and conditions.noise_q.shape[1] == 0
     no_diag = numba.carray(_float_pointer(records.t.ctypes.data), (0,))  # a row recording none
     first = span.first
+    # Fields read once (a field read in a loop takes and drops a reference each time).
+    qpos, qvel, active = arm.qpos, arm.qvel, arm.active
+    q_rec, qd_rec, t = records.q, records.qd, records.t
+    links = qpos.shape[1]
     for j in range(first, span.last):
         running = 0
         for b in range(arms):
-            if not arm.active[b]:
+            if not active[b]:
                 continue
-            for i in range(arm.qpos.shape[1]):
-                records.q[b, j, i] = arm.qpos[b, i]
-                records.qd[b, j, i] = arm.qvel[b, i]
+            for i in range(links):
+                q_rec[b, j, i] = qpos[b, i]
+                qd_rec[b, j, i] = qvel[b, i]
             seen = sense(arm, conditions, b, span.row0 + j, j - first)
             recorded = records.diag_every > 0 and j % records.diag_every == 0
             tau = cell(records.tau, b, j)
@@ -204,17 +208,17 @@ def step_rows(model, data, arm, conditions, records, laws, span, context):  # pr
                 if seen_is_true and laws.own_tip[b]:
                     tip = _cell_address(records.tip, b, j)
                 else:
-                    tip_position(row(arm.lengths, b), row(arm.qpos, b), cell(records.tip, b, j))
+                    tip_position(row(arm.lengths, b), row(qpos, b), cell(records.tip, b, j))
             diag = cell(records.diag, b, j) if recorded else no_diag
             run_law(laws, b, cell(records.v_ref, b, j), seen, tau, diag, (z, 0, tip))
             if actuate(arm, conditions, b, tau, (j, span.isolate)):
                 running += 1
-                disturb(conditions, b, records.t[j])
+                disturb(conditions, b, t[j])
         if running == 0:
             return j, False
         if continuous:
             context[_ROW] = j
-            context[_ROW_TIME] = records.t[j]
+            context[_ROW_TIME] = t[j]
         for _ in range(span.substeps):
             _mj_step(model, data)
         warned = 0

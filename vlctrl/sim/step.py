@@ -72,25 +72,29 @@ def _address(a, b, j):  # pragma: no cover - compiled
 @numba.njit(cache=True, inline="always")
 def sense(arm, conditions, b, step, noise_row):  # pragma: no cover - compiled
     """Arm b's seen state at ``step`` (late by its delay, with noise row ``noise_row``)."""
-    links = arm.qpos.shape[1]
+    # Each field is read once: a record's field read inside a loop takes and drops a
+    # reference to its array at every read (an atomic operation each).
+    qpos, qvel, history = arm.qpos, arm.qvel, conditions.history
+    noise_q, noise_qd = conditions.noise_q, conditions.noise_qd
+    links = qpos.shape[1]
     view = row(conditions.seen, b)
-    window = conditions.history.shape[1]
+    window = history.shape[1]
     if window > 1:
-        slot = cell(conditions.history, b, step % window)
+        slot = cell(history, b, step % window)
         for i in range(links):
-            slot[i] = arm.qpos[b, i]
-            slot[links + i] = arm.qvel[b, i]
-        late = cell(conditions.history, b, (step - conditions.delays[b]) % window)
+            slot[i] = qpos[b, i]
+            slot[links + i] = qvel[b, i]
+        late = cell(history, b, (step - conditions.delays[b]) % window)
         for i in range(2 * links):
             view[i] = late[i]
     else:
         for i in range(links):
-            view[i] = arm.qpos[b, i]
-            view[links + i] = arm.qvel[b, i]
-    if conditions.noise_q.shape[1] > 0:
+            view[i] = qpos[b, i]
+            view[links + i] = qvel[b, i]
+    if noise_q.shape[1] > 0:
         for i in range(links):
-            view[i] += conditions.noise_q[b, noise_row, i]
-            view[links + i] += conditions.noise_qd[b, noise_row, i]
+            view[i] += noise_q[b, noise_row, i]
+            view[links + i] += noise_qd[b, noise_row, i]
     return view
 
 
@@ -101,9 +105,10 @@ def run_law(laws, b, v_ref, seen, tau, diag, continuous):  # pragma: no cover - 
     ``v_ref``, ``seen``, ``tau`` and ``diag`` are views (their addresses are passed).
     """
     z, rate, tip = continuous
+    params, state = laws.params, laws.state
     arguments = (
-        laws.params.ctypes.data + b * laws.params.strides[0],
-        laws.state.ctypes.data + b * laws.state.strides[0],
+        params.ctypes.data + b * params.strides[0],
+        state.ctypes.data + b * state.strides[0],
         v_ref.ctypes.data,
         seen.ctypes.data,
         seen.shape[0] // 2,
@@ -153,19 +158,21 @@ def actuate(arm, conditions, b, tau, stop):  # pragma: no cover - compiled
     marked in ``redo``. Returns whether the arm runs on.
     """
     j, isolate = stop
-    links = arm.qpos.shape[1]
+    ctrl = arm.ctrl
+    links = tau.shape[0]
     total, huge = clip(tau, row(conditions.limits, b))
     if not np.isfinite(total) or (isolate and huge):
+        qpos, qvel, initial = arm.qpos, arm.qvel, arm.initial
         arm.active[b] = False
         arm.stop_row[b] = j
         arm.redo[b] = isolate and huge and np.isfinite(total)
         for i in range(links):
-            arm.ctrl[b, i] = 0.0
-            arm.qpos[b, i] = arm.initial[b, i]
-            arm.qvel[b, i] = 0.0
+            ctrl[b, i] = 0.0
+            qpos[b, i] = initial[b, i]
+            qvel[b, i] = 0.0
         return False
     for i in range(links):
-        arm.ctrl[b, i] = tau[i]
+        ctrl[b, i] = tau[i]
     return True
 
 

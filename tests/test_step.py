@@ -20,6 +20,20 @@ from vlctrl.arm.model import MJ_MAXVAL
 from vlctrl.sim.arrays import ArmArrays, ConditionArrays
 from vlctrl.sim.step import actuate, disturb, sense
 
+
+def _sense(arm: ArmArrays, c: ConditionArrays, b: int, step: int, row: int) -> np.ndarray:
+    return sense(
+        arm.qpos, arm.qvel, c.seen, c.history, c.delays, c.noise_q, c.noise_qd, b, step, row
+    )
+
+
+def _actuate(
+    arm: ArmArrays, c: ConditionArrays, b: int, tau: np.ndarray, j: int, isolate: bool
+) -> bool:
+    fields = (arm.ctrl, arm.qpos, arm.qvel, arm.initial, arm.active, arm.stop_row, arm.redo)
+    return bool(actuate(tau, c.limits[b], *fields, b, j, isolate))
+
+
 PACKAGE = Path(__file__).resolve().parents[1] / "vlctrl"
 MAX_PARAMETERS = 12
 
@@ -95,7 +109,7 @@ def _conditions(window: int, noise_rows: int, **kw: np.ndarray) -> ConditionArra
 def test_sense_gives_the_true_state_without_delay_or_noise() -> None:
     arm, conditions = _arm(), _conditions(1, 0)
     for b in range(ARMS):
-        seen = sense(arm, conditions, b, 7, 0)
+        seen = _sense(arm, conditions, b, 7, 0)
         np.testing.assert_array_equal(seen, np.concatenate([arm.qpos[b], arm.qvel[b]]))
         np.testing.assert_array_equal(conditions.seen[b], seen)
 
@@ -104,7 +118,7 @@ def test_sense_adds_the_rows_noise() -> None:
     arm, conditions = _arm(), _conditions(1, 4)
     for row in (0, 3):
         for b in range(ARMS):
-            seen = sense(arm, conditions, b, 0, row).copy()
+            seen = _sense(arm, conditions, b, 0, row).copy()
             truth = np.concatenate([arm.qpos[b], arm.qvel[b]])
             noise = np.concatenate([conditions.noise_q[b, row], conditions.noise_qd[b, row]])
             np.testing.assert_array_equal(seen, truth + noise)
@@ -118,7 +132,7 @@ def test_sense_gives_the_state_delay_steps_back() -> None:
         arm.qvel[:] = -step
         states.append(np.concatenate([arm.qpos[0], arm.qvel[0]]))
         for b in range(ARMS):
-            seen = sense(arm, conditions, b, step, 0)
+            seen = _sense(arm, conditions, b, step, 0)
             late = max(step - int(conditions.delays[b]), 0)
             if step >= conditions.delays[b]:
                 np.testing.assert_array_equal(seen, states[late], err_msg=f"arm {b} step {step}")
@@ -128,7 +142,7 @@ def test_actuate_clips_to_the_limits_and_applies() -> None:
     arm = _arm()
     conditions = _conditions(1, 0, limits=np.full((ARMS, LINKS), 0.5))
     tau = np.array([2.0, -0.25])
-    assert actuate(arm, conditions, 1, tau, (4, False))
+    assert _actuate(arm, conditions, 1, tau, 4, False)
     np.testing.assert_array_equal(tau, [0.5, -0.25])
     np.testing.assert_array_equal(arm.ctrl[1, :LINKS], [0.5, -0.25])
     assert arm.active.all()
@@ -148,7 +162,7 @@ def test_actuate_stops_an_arm_whose_torque_is_not_finite_or_too_large(
 ) -> None:
     arm, conditions = _arm(), _conditions(1, 0)
     arm.ctrl[:] = 9.0
-    runs = actuate(arm, conditions, 2, np.array(torque), (5, isolate))
+    runs = _actuate(arm, conditions, 2, np.array(torque), 5, isolate)
     assert runs is not stops
     assert list(arm.active) == [True, True, not stops]
     if stops:
@@ -166,7 +180,7 @@ def test_disturb_pushes_the_tip_body_while_the_push_lasts() -> None:
     conditions = _conditions(1, 0, pushes=pushes, tip_body=tip_body)
     for t, on in ((0.05, False), (0.1, True), (0.2999, True), (0.3, False)):
         for b in range(ARMS):
-            disturb(conditions, b, t)
+            disturb(conditions.xfrc, conditions.pushes, conditions.tip_body, b, t)
         expected = [3.0, -2.0] if on else [0.0, 0.0]
         np.testing.assert_array_equal(conditions.xfrc[4, :2], expected, err_msg=f"t = {t}")
         assert not conditions.xfrc[:4].any() and not conditions.xfrc[4, 2:].any()

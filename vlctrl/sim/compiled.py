@@ -51,10 +51,8 @@ from numpy.typing import NDArray
 
 from vlctrl.control.pointers import bool_pointer, float_pointer, int_pointer, stack_floats
 from vlctrl.jit import drop_stale_cache
+from vlctrl.sim.arrays import ArmArrays, ConditionArrays, LawArrays
 from vlctrl.sim.step import (
-    ArmArrays,
-    ConditionArrays,
-    LawArrays,
     actuate,
     cell,
     clip,
@@ -177,21 +175,33 @@ def step_rows(model, data, arm, conditions, records, laws, span, context):  # pr
         ``(rows done, warned)``: stops after the row in which MuJoCo warned,
         or before a row no arm is active in.
     """
-    warnings = arm.warnings
+    # Every field read once here: a record's field read takes and drops a reference to its
+    # array (an atomic operation each), which in the rows' loop would cost as much as the law.
+    qpos, qvel, ctrl, act, initial = arm.qpos, arm.qvel, arm.ctrl, arm.act, arm.initial
+    active, stop_row, redo, warnings, lengths = (
+        arm.active, arm.stop_row, arm.redo, arm.warnings, arm.lengths,
+    )  # fmt: skip
+    delays, history, seen_rows = conditions.delays, conditions.history, conditions.seen
+    noise_q, noise_qd, limits = conditions.noise_q, conditions.noise_qd, conditions.limits
+    pushes, tip_body, xfrc = conditions.pushes, conditions.tip_body, conditions.xfrc
+    t, v_ref, q_rec, qd_rec = records.t, records.v_ref, records.q, records.qd
+    tau_rec, diag_rec, tip_rec, diag_every = (
+        records.tau,
+        records.diag,
+        records.tip,
+        records.diag_every,
+    )
+    params, state, kernels, own_tip = laws.params, laws.state, laws.kernels, laws.own_tip
+    first, last, row0, substeps, isolate = span
     warned_before = 0
     for w in range(warnings.shape[0]):
         warned_before += warnings[w]
-    arms = arm.qpos.shape[0]
-    continuous = arm.act.shape[1] > 0
-    tips = records.tip.shape[1] > 0
-    seen_is_true = conditions.history.shape[1] == 1 and conditions.noise_q.shape[1] == 0
-    no_diag = numba.carray(_float_pointer(records.t.ctypes.data), (0,))  # a row recording none
-    first = span.first
-    # Fields read once (a field read in a loop takes and drops a reference each time).
-    qpos, qvel, active = arm.qpos, arm.qvel, arm.active
-    q_rec, qd_rec, t = records.q, records.qd, records.t
-    links = qpos.shape[1]
-    for j in range(first, span.last):
+    arms, links = qpos.shape
+    continuous = act.shape[1] > 0
+    tips = tip_rec.shape[1] > 0
+    seen_is_true = history.shape[1] == 1 and noise_q.shape[1] == 0
+    no_diag = numba.carray(_float_pointer(t.ctypes.data), (0,))  # a row recording none
+    for j in range(first, last):
         running = 0
         for b in range(arms):
             if not active[b]:
@@ -199,34 +209,36 @@ def step_rows(model, data, arm, conditions, records, laws, span, context):  # pr
             for i in range(links):
                 q_rec[b, j, i] = qpos[b, i]
                 qd_rec[b, j, i] = qvel[b, i]
-            seen = sense(arm, conditions, b, span.row0 + j, j - first)
-            recorded = records.diag_every > 0 and j % records.diag_every == 0
-            tau = cell(records.tau, b, j)
-            z = _row_address(arm.act, b) if continuous else 0
+            seen = sense(qpos, qvel, seen_rows, history, delays, noise_q, noise_qd, b, row0 + j,
+                         j - first)  # fmt: skip
+            recorded = diag_every > 0 and j % diag_every == 0
+            tau = cell(tau_rec, b, j)
+            z = _row_address(act, b) if continuous else 0
             tip = 0
             if tips:
-                if seen_is_true and laws.own_tip[b]:
-                    tip = _cell_address(records.tip, b, j)
+                if seen_is_true and own_tip[b]:
+                    tip = _cell_address(tip_rec, b, j)
                 else:
-                    tip_position(row(arm.lengths, b), row(qpos, b), cell(records.tip, b, j))
-            diag = cell(records.diag, b, j) if recorded else no_diag
-            run_law(laws, b, cell(records.v_ref, b, j), seen, tau, diag, (z, 0, tip))
-            if actuate(arm, conditions, b, tau, (j, span.isolate)):
+                    tip_position(row(lengths, b), row(qpos, b), cell(tip_rec, b, j))
+            diag = cell(diag_rec, b, j) if recorded else no_diag
+            run_law(params, state, kernels[b], b, cell(v_ref, b, j), seen, tau, diag, (z, 0, tip))
+            if actuate(tau, row(limits, b), ctrl, qpos, qvel, initial, active, stop_row, redo, b,
+                       j, isolate):  # fmt: skip
                 running += 1
-                disturb(conditions, b, t[j])
+                disturb(xfrc, pushes, tip_body, b, t[j])
         if running == 0:
             return j, False
         if continuous:
             context[_ROW] = j
             context[_ROW_TIME] = t[j]
-        for _ in range(span.substeps):
+        for _ in range(substeps):
             _mj_step(model, data)
         warned = 0
         for w in range(warnings.shape[0]):
             warned += warnings[w]
         if warned != warned_before:
             return j + 1, True
-    return span.last, False
+    return last, False
 
 
 @numba.njit(cache=True, inline="always")
@@ -284,12 +296,8 @@ def control_callback(model_ptr, data_ptr):  # pragma: no cover - compiled, calle
     index = (int(ctx[_ROW]) - int(ctx[_FIRST])) * stages + stage
     active = numba.carray(_bool_pointer(np.intp(ctx[_ACTIVE])), (arms,))
     kernels = numba.carray(_int_pointer(np.intp(ctx[_KERNELS])), (arms,))
-    laws = LawArrays(
-        _floats(ctx, _PARAMS, (arms, int(ctx[_NPARAMS]))),
-        _floats(ctx, _STATE, (arms, int(ctx[_NSTATE]))),
-        kernels,
-        active,  # (own_tip: no tips are recorded at a stage)
-    )
+    params = _floats(ctx, _PARAMS, (arms, int(ctx[_NPARAMS])))
+    state = _floats(ctx, _STATE, (arms, int(ctx[_NSTATE])))
     qpos = _floats(ctx, _QPOS, (arms, links))
     act = _floats(ctx, _ACT, (arms, int(ctx[_NACT])))
     ctrl = _floats(ctx, _CTRL, (arms, nu))
@@ -298,31 +306,20 @@ def control_callback(model_ptr, data_ptr):  # pragma: no cover - compiled, calle
     seen = _floats(ctx, _SEEN, (arms, 2 * links))
     limits = _floats(ctx, _LIMITS, (arms, links))
     noise_rows = int(ctx[_NOISE_ROWS])
-    # The records `sense` reads; the fields a stage does not use hold stand-ins of their types.
-    arm = ArmArrays(
-        qpos, _floats(ctx, _QVEL, (arms, links)), ctrl, act, qpos, active, kernels, active,
-        kernels, qpos,
-    )  # fmt: skip
-    conditions = ConditionArrays(
-        kernels,  # no delay with the continuous PI: the ring of one state is never read
-        seen.reshape((arms, 1, 2 * links)),
-        _floats(ctx, _NOISE_Q, (arms, noise_rows, links)),
-        _floats(ctx, _NOISE_QD, (arms, noise_rows, links)),
-        seen,
-        limits,
-        limits,
-        kernels,
-        limits,
-    )
+    noise_q = _floats(ctx, _NOISE_Q, (arms, noise_rows, links))
+    noise_qd = _floats(ctx, _NOISE_QD, (arms, noise_rows, links))
+    qvel = _floats(ctx, _QVEL, (arms, links))
+    ring = seen.reshape((arms, 1, 2 * links))  # no delay with the continuous PI: never read
     noise_row = int(ctx[_ROW]) - int(ctx[_NOISE_FIRST])
     no_diag = numba.carray(_float_pointer(np.intp(ctx[_TAU])), (0,))  # none at a stage
     for b in range(arms):
         if not active[b]:
             continue
-        view = sense(arm, conditions, b, 0, noise_row)
+        view = sense(qpos, qvel, seen, ring, kernels, noise_q, noise_qd, b, 0, noise_row)
         integrators = (_row_address(act, b), _row_address(ctrl, b) + 8 * links, 0)
         torque = row(tau, b)
-        run_law(laws, b, cell(v_ref, b, index), view, torque, no_diag, integrators)
+        run_law(params, state, kernels[b], b, cell(v_ref, b, index), view, torque, no_diag,
+                integrators)  # fmt: skip
         clip(torque, row(limits, b))  # as `actuate` clips it (MuJoCo's ctrlrange would too)
         for i in range(links):
             ctrl[b, i] = torque[i]

@@ -70,21 +70,24 @@ def _address(a, b, j):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, inline="always")
-def sense(arm, conditions, b, step, noise_row):  # pragma: no cover - compiled
-    """Arm b's seen state at ``step`` (late by its delay, with noise row ``noise_row``)."""
-    # Each field is read once: a record's field read inside a loop takes and drops a
-    # reference to its array at every read (an atomic operation each).
-    qpos, qvel, history = arm.qpos, arm.qvel, conditions.history
-    noise_q, noise_qd = conditions.noise_q, conditions.noise_qd
+def sense(
+    qpos, qvel, seen, history, delays, noise_q, noise_qd, b, step, noise_row
+):  # pragma: no cover
+    """Arm b's seen state at ``step`` (late by its delay, with noise row ``noise_row``).
+
+    The arrays are the fields of `ConditionArrays` and `ArmArrays` (the loops
+    read each field once per call: a record's field read takes and drops a
+    reference to its array, an atomic operation each).
+    """
     links = qpos.shape[1]
-    view = row(conditions.seen, b)
+    view = row(seen, b)
     window = history.shape[1]
     if window > 1:
         slot = cell(history, b, step % window)
         for i in range(links):
             slot[i] = qpos[b, i]
             slot[links + i] = qvel[b, i]
-        late = cell(history, b, (step - conditions.delays[b]) % window)
+        late = cell(history, b, (step - delays[b]) % window)
         for i in range(2 * links):
             view[i] = late[i]
     else:
@@ -99,13 +102,13 @@ def sense(arm, conditions, b, step, noise_row):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, inline="always")
-def run_law(laws, b, v_ref, seen, tau, diag, continuous):  # pragma: no cover - compiled
-    """Arm b's law through its kernel; ``continuous`` = (z, rate, tip) addresses (0: none).
+def run_law(params, state, kernel, b, v_ref, seen, tau, diag, continuous):  # pragma: no cover
+    """Arm b's law (rows b of ``params``, ``state``) through its kernel's address ``kernel``.
 
-    ``v_ref``, ``seen``, ``tau`` and ``diag`` are views (their addresses are passed).
+    ``continuous`` = (z, rate, tip) addresses (0: none); ``v_ref``, ``seen``,
+    ``tau`` and ``diag`` are views (their addresses are passed).
     """
     z, rate, tip = continuous
-    params, state = laws.params, laws.state
     arguments = (
         params.ctypes.data + b * params.strides[0],
         state.ctypes.data + b * state.strides[0],
@@ -119,7 +122,7 @@ def run_law(laws, b, v_ref, seen, tau, diag, continuous):  # pragma: no cover - 
         rate,
         tip,
     )
-    call_law(laws.kernels[b], arguments)
+    call_law(kernel, arguments)
 
 
 @numba.njit(cache=True, inline="always")
@@ -149,23 +152,23 @@ def clip(tau, limits):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, inline="always")
-def actuate(arm, conditions, b, tau, stop):  # pragma: no cover - compiled
-    """Arm b's torque clipped, then applied; or the arm stopped (``stop`` = (row, isolate)).
+def actuate(  # pragma: no cover - compiled
+    tau, limits, ctrl, qpos, qvel, initial, active, stop_row, redo, b, j, isolate
+):
+    """Arm b's torque clipped to ``limits`` (its row), then applied; or the arm stopped.
 
-    An arm whose torque is not finite stops: it leaves ``active`` with its row
-    in ``stop_row``, at rest at its initial pose with no torque. With
-    ``isolate`` (a batch), so does an arm whose torque MuJoCo would warn about,
-    marked in ``redo``. Returns whether the arm runs on.
+    The arrays are the fields of `ArmArrays`; ``j`` is the row. An arm whose torque is not
+    finite stops: it leaves ``active`` with its row in ``stop_row``, at rest at
+    its initial pose with no torque. With ``isolate`` (a batch), so does an arm
+    whose torque MuJoCo would warn about, marked in ``redo``. Returns whether
+    the arm runs on.
     """
-    j, isolate = stop
-    ctrl = arm.ctrl
     links = tau.shape[0]
-    total, huge = clip(tau, row(conditions.limits, b))
+    total, huge = clip(tau, limits)
     if not np.isfinite(total) or (isolate and huge):
-        qpos, qvel, initial = arm.qpos, arm.qvel, arm.initial
-        arm.active[b] = False
-        arm.stop_row[b] = j
-        arm.redo[b] = isolate and huge and np.isfinite(total)
+        active[b] = False
+        stop_row[b] = j
+        redo[b] = isolate and huge and np.isfinite(total)
         for i in range(links):
             ctrl[b, i] = 0.0
             qpos[b, i] = initial[b, i]
@@ -177,11 +180,10 @@ def actuate(arm, conditions, b, tau, stop):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, inline="always")
-def disturb(conditions, b, t):  # pragma: no cover - compiled
+def disturb(xfrc, pushes, tip_body, b, t):  # pragma: no cover - compiled
     """Arm b's push on its tip body at time t [s], through xfrc_applied, while it lasts."""
-    body = conditions.tip_body[b]
+    body = tip_body[b]
     if body >= 0:
-        pushes = conditions.pushes
         on = pushes[b, 2] <= t < pushes[b, 3]
-        conditions.xfrc[body, 0] = pushes[b, 0] if on else 0.0
-        conditions.xfrc[body, 1] = pushes[b, 1] if on else 0.0
+        xfrc[body, 0] = pushes[b, 0] if on else 0.0
+        xfrc[body, 1] = pushes[b, 1] if on else 0.0

@@ -108,6 +108,7 @@ def test_the_import_graph_has_no_cycle() -> None:
         "vlctrl.errors",
         "vlctrl.scenario",
         "vlctrl.scenario.paper",
+        "vlctrl.scenario.spelling",  # a leaf: how a message names a setting
     }
     assert _find_cycle(graph) is None, " -> ".join(_find_cycle(graph) or [])
 
@@ -142,10 +143,9 @@ def _two_way(folders: dict[str, set[str]]) -> list[tuple[str, str]]:
     return sorted((a, b) for a in folders for b in folders[a] if a < b and a in folders.get(b, ()))
 
 
-# Two-way imports known and being broken on another branch (issue 20, point 1: the control
-# step and the law). The test below fails as soon as one of them is gone, so that its entry
-# is removed with the merge that breaks it, and the check then covers it too.
-PENDING_TWO_WAY = {("control", "controller")}
+# Two-way imports known and not yet broken (none now). The test below fails as soon as one
+# of them is gone, so that its entry is removed with the change that breaks it.
+PENDING_TWO_WAY: set[tuple[str, str]] = set()
 
 
 def test_no_two_folders_import_each_other() -> None:

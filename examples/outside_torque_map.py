@@ -30,6 +30,7 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+import vlctrl
 from vlctrl.arm.kinematics import tip_jacobian
 from vlctrl.control.base import ControllerContext
 from vlctrl.control.kernels import tip_pi_step
@@ -89,6 +90,7 @@ class WeightedTransposeMap(TorqueMap):
         return self.weights * transpose
 
 
+@vlctrl.makes_controller  # a function that --controller MODULE:NAME may call
 def weighted_transpose(context: ControllerContext) -> TipPIController:
     """The paper's tip PI with `WeightedTransposeMap` (weights from 1 at the base to 0.5)."""
     check_options(context.spec.options, {}, "weighted_transpose")

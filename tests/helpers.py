@@ -17,9 +17,12 @@ from vlctrl.scenario.specs import Scenario
 
 
 def short_scenario(**overrides: Any) -> Scenario:
-    """A 0.5 s run scored over [0.2, 0.5] s, with any section overridden."""
+    """A 0.5 s run scored over [0.2, 0.5] s, with any section overridden.
+
+    The mapping is the test's own code, so a ``MODULE:NAME`` controller in it may be imported.
+    """
     base: dict[str, Any] = {"sim": {"duration": 0.5, "window": [0.2]}}
-    return scenario_from_mapping(merge_mappings(base, overrides))
+    return scenario_from_mapping(merge_mappings(base, overrides), imports_allowed=True)
 
 
 REPO = Path(__file__).resolve().parents[1]

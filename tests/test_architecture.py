@@ -205,7 +205,7 @@ def test_a_stage_does_not_reach_what_it_must_not(source: str, target: str) -> No
 def test_the_folder_checks_find_what_they_look_for() -> None:
     graph = {
         "vlctrl.sim.batch": {"vlctrl.results.metrics"},
-        "vlctrl.results.mcap.recorder": {"vlctrl.sim.recording"},
+        "vlctrl.results.mcap.recorder": {"vlctrl.sim.loop"},
         "vlctrl.api": {"vlctrl.pipeline.runs"},
         "vlctrl.pipeline.runs": {"vlctrl.cli.run"},
     }

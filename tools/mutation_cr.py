@@ -59,18 +59,18 @@ class Target:
 
 PYTEST_FLAGS = "-m pytest -x -q -p no:cacheprovider -p no:randomly"
 TARGETS = {
-    # Every kernel is compiled; a mutant costs one compilation of tip_pi_law (10-40 s).
+    # Every kernel is compiled; a mutant costs one compilation of the laws (10-40 s).
     "kernels": Target(
         "vlctrl/control/kernels.py",
         "numba.njit",
-        "tests/test_compiled.py tests/test_mutation_kills_kernels.py"
-        " -k 'kernel_torques or (compiled_loop_runs_the_same and paper) or mutation_kills'",
+        "tests/test_compiled.py tests/test_law.py"
+        " -k 'kernel_torques or (compiled_loop_runs_the_same and paper) or law'",
         900.0,
     ),
     "trajectories": Target(
         "vlctrl/references/trajectories.py",
         "TRAJECTORIES.register",
-        "tests/test_trajectories.py tests/test_mutation_kills_references.py",
+        "tests/test_trajectories.py",
         300.0,
     ),
 }

@@ -48,7 +48,7 @@ def tip_position(lengths: ArrayLike, q: ArrayLike) -> FloatArray:
     """Tip position [m], shape ``(..., 2)`` (eq. 2, last column).
 
     The links' terms are summed in order, base to tip (a running sum, whatever
-    N), as the compiled law sums them (`vlctrl.control.kernels.tip_pi_law`): a
+    N), as the compiled law sums them (`vlctrl.control.kernels.tip_pi_step`): a
     batch's scores use the tips its compiled loop records, and a single run's
     the tips computed here, to the same bits.
     """

@@ -17,7 +17,8 @@ the CPU time of every thread of the process (DuckDB runs on several), medians of
 
     python bench/store.py [--rows 100000] [--repeats 3]
 
-Prints the figures against their goals and writes bench/results/store.json.
+Prints the figures against their goals, writes bench/results/store.json and appends a row to
+bench/results/history.jsonl (``--history``, see bench/history.py).
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from history import HISTORY, append_row, make_row
 
 from vlctrl.api import load_scenario
 from vlctrl.results.store import open_store, parse_filter, write_store
@@ -82,6 +84,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rows", type=int, default=100_000)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument(
+        "--history", type=Path, default=HISTORY, help="the file the run's row is appended to"
+    )
     args = parser.parse_args()
     made = records(args.rows)
     figures: dict[str, tuple[float, float]] = {}
@@ -131,6 +136,7 @@ def main() -> None:
         "cpu_s": {name: cpu for name, (_, cpu) in figures.items()},
     }
     (HERE / "results" / "store.json").write_text(json.dumps(out, indent=2) + "\n")
+    append_row(make_row("bench/store.py", out), args.history)
 
 
 if __name__ == "__main__":

@@ -66,6 +66,7 @@ import mujoco
 import numba
 import numpy as np
 from history import HISTORY, append_row, make_row
+from history import machine as history_machine
 
 from vlctrl.arm.model import initial_qpos, reset_to_initial
 from vlctrl.control.pointers import call_law
@@ -391,18 +392,9 @@ def reference_wall_times(repeats: int) -> dict[str, float | str]:
 
 
 def machine() -> dict[str, Any]:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    """The machine (`history.machine`) and the versions that decide the figures."""
     return {
-        "cpu": cpu,
-        "cores": os.cpu_count(),
-        "system": f"{platform.system()} {platform.release()}",
+        **history_machine(),
         "python": platform.python_version(),
         "numba": numba.__version__,
         **versions(),

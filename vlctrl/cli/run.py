@@ -156,6 +156,7 @@ def handle(args: argparse.Namespace) -> int:
         force=args.force,
         draw_figures=not args.no_figures,
         svg=args.svg,
+        progress=True,  # drawn only where stderr is a terminal
     )
     return _report(path, prepared, metrics, outcome)
 

@@ -85,6 +85,7 @@ def run_into_dir(
     draw_figures: bool = True,
     svg: bool = False,
     compiled: bool = True,
+    progress: bool = False,
 ) -> tuple[Path, Metrics, RunOutcome]:
     """Run ``prepared`` into the run directory ``out``, claimed for it: what `vlctrl run` does.
 
@@ -96,6 +97,7 @@ def run_into_dir(
         draw_figures: Write the figures.
         svg: Also write the still figures as SVG.
         compiled: Use the compiled loop where the controller offers it.
+        progress: A progress bar on stderr while it runs, if stderr is a terminal.
 
     Returns:
         The directory, the metrics written, and how the run ended (`RunOutcome`:
@@ -110,6 +112,7 @@ def run_into_dir(
             score=lambda recording: score(prepared, recording),
             draw_figures=draw_figures,
             svg=svg,
+            progress=progress,
         )
     return path, metrics, outcome
 

@@ -26,6 +26,7 @@ from vlctrl.results import figures
 from vlctrl.results.mcap import McapRecorder
 from vlctrl.results.metrics import Metrics
 from vlctrl.results.outputs import atomic_write_json, atomic_write_text, claim_output_dir
+from vlctrl.results.progress import ProgressBar
 from vlctrl.results.records import run_record
 from vlctrl.scenario.loading import scenario_to_mapping
 from vlctrl.scenario.specs import Scenario
@@ -162,6 +163,7 @@ def execute(
     score: Scorer,
     draw_figures: bool,
     svg: bool,
+    progress: bool = False,
 ) -> tuple[Metrics, RunOutcome]:
     """Run ``prepared`` into ``out``: inputs first, then the loop, log and figures, metrics last.
 
@@ -173,6 +175,8 @@ def execute(
         score: The metrics of a recording of ``prepared``.
         draw_figures: Write the figures.
         svg: Also write the still figures as SVG.
+        progress: Draw a progress bar on stderr while the loop runs, if stderr is a
+            terminal (`vlctrl.results.progress.ProgressBar`).
 
     Raises only what stopped the run before anything was written (an error
     that is not a signal); anything later is noted in the outcome.
@@ -193,6 +197,10 @@ def execute(
             # The compiled loop returns to Python at the gcd of the strides: keep it the log's.
             final.every = log.every
             recorders.append(log)
+        if progress and ProgressBar.wanted():
+            sim = prepared.scenario.sim
+            stride = log.every if log is not None else 1  # a multiple of the log's: no extra stops
+            recorders.append(ProgressBar("vlctrl run", sim.duration, sim.steps, stride))
         run(recorders)
         if final.recording is not None:
             scored = score(final.recording)

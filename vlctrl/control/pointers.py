@@ -3,8 +3,8 @@
 The compiled laws (`vlctrl.control.law`) are ``cfunc``s that take addresses,
 and the loops call them through an address; numba has no cast from an integer
 to a pointer or to a function, so these intrinsics emit LLVM's ``inttoptr``.
-A `floats` view holds no reference count: the memory must outlive it (the
-loops' arrays outlive the loops' calls).
+A `floats` view, or a `borrowed` array, holds no reference count: the memory
+must outlive it (the loops' arrays outlive the loops' calls).
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ from numba.extending import intrinsic
 __all__ = [
     "LAW_SIGNATURE",
     "bool_pointer",
+    "borrowed",
     "call_law",
     "float_pointer",
     "floats",
@@ -70,6 +71,36 @@ def _stack_floats_typing(typingctx: Any, size: Any) -> Any:  # pragma: no cover 
 
 
 stack_floats: Any = intrinsic(_stack_floats_typing)
+
+
+def _borrowed_typing(typingctx: Any, array: Any) -> Any:  # pragma: no cover - compiled
+    """The array ``array`` (any dimensions and strides) as a view without a reference count.
+
+    numba takes and drops a reference, an atomic operation each, on every
+    array a compiled function passes on or binds to a new name, and an inlined
+    stage binds each of its arguments; in a loop over arms and rows those
+    operations cost as much as the law. The view here is the same data,
+    shape and strides with no memory-info pointer, so every reference count
+    numba emits for it is on a null pointer, which LLVM removes.
+    """
+    if not isinstance(array, types.Array):
+        return None
+    sig = array(array)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        kind = context.make_array(array)
+        source = kind(context, builder, value=args[0])
+        view = kind(context, builder)
+        for field in ("data", "shape", "strides", "itemsize", "nitems"):
+            setattr(view, field, getattr(source, field))
+        view.meminfo = cgutils.get_null_value(view.meminfo.type)
+        view.parent = cgutils.get_null_value(view.parent.type)
+        return view._getvalue()
+
+    return sig, codegen
+
+
+borrowed: Any = intrinsic(_borrowed_typing)
 
 
 def _call_law_typing(typingctx: Any, address: Any, arguments: Any) -> Any:  # pragma: no cover

@@ -49,7 +49,13 @@ import numpy as np
 from numba import types
 from numpy.typing import NDArray
 
-from vlctrl.control.pointers import bool_pointer, float_pointer, int_pointer, stack_floats
+from vlctrl.control.pointers import (
+    bool_pointer,
+    borrowed,
+    float_pointer,
+    int_pointer,
+    stack_floats,
+)
 from vlctrl.jit import drop_stale_cache
 from vlctrl.sim.arrays import ArmArrays, ConditionArrays, LawArrays
 from vlctrl.sim.step import (
@@ -175,23 +181,24 @@ def step_rows(model, data, arm, conditions, records, laws, span, context):  # pr
         ``(rows done, warned)``: stops after the row in which MuJoCo warned,
         or before a row no arm is active in.
     """
-    # Every field read once here: a record's field read takes and drops a reference to its
-    # array (an atomic operation each), which in the rows' loop would cost as much as the law.
-    qpos, qvel, ctrl, act, initial = arm.qpos, arm.qvel, arm.ctrl, arm.act, arm.initial
-    active, stop_row, redo, warnings, lengths = (
-        arm.active, arm.stop_row, arm.redo, arm.warnings, arm.lengths,
-    )  # fmt: skip
-    delays, history, seen_rows = conditions.delays, conditions.history, conditions.seen
-    noise_q, noise_qd, limits = conditions.noise_q, conditions.noise_qd, conditions.limits
-    pushes, tip_body, xfrc = conditions.pushes, conditions.tip_body, conditions.xfrc
-    t, v_ref, q_rec, qd_rec = records.t, records.v_ref, records.q, records.qd
-    tau_rec, diag_rec, tip_rec, diag_every = (
-        records.tau,
-        records.diag,
-        records.tip,
-        records.diag_every,
-    )
-    params, state, kernels, own_tip = laws.params, laws.state, laws.kernels, laws.own_tip
+    # Every field read once here, as a view without a reference count (`borrowed`): a record's
+    # field read takes and drops a reference to its array, and so does every array an inlined
+    # stage is given, an atomic operation each, which in the rows' loop cost as much as the law.
+    qpos, qvel, ctrl = borrowed(arm.qpos), borrowed(arm.qvel), borrowed(arm.ctrl)
+    act, initial, active = borrowed(arm.act), borrowed(arm.initial), borrowed(arm.active)
+    stop_row, redo, warnings = borrowed(arm.stop_row), borrowed(arm.redo), borrowed(arm.warnings)
+    lengths = borrowed(arm.lengths)
+    delays, history = borrowed(conditions.delays), borrowed(conditions.history)
+    seen_rows, limits = borrowed(conditions.seen), borrowed(conditions.limits)
+    noise_q, noise_qd = borrowed(conditions.noise_q), borrowed(conditions.noise_qd)
+    pushes, tip_body = borrowed(conditions.pushes), borrowed(conditions.tip_body)
+    xfrc = borrowed(conditions.xfrc)
+    t, v_ref = borrowed(records.t), borrowed(records.v_ref)
+    q_rec, qd_rec, tau_rec = borrowed(records.q), borrowed(records.qd), borrowed(records.tau)
+    diag_rec, tip_rec = borrowed(records.diag), borrowed(records.tip)
+    diag_every = records.diag_every
+    params, state = borrowed(laws.params), borrowed(laws.state)
+    kernels, own_tip = borrowed(laws.kernels), borrowed(laws.own_tip)
     first, last, row0, substeps, isolate = span
     warned_before = 0
     for w in range(warnings.shape[0]):

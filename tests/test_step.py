@@ -12,11 +12,14 @@ from __future__ import annotations
 
 import ast
 from pathlib import Path
+from typing import Any
 
+import numba
 import numpy as np
 import pytest
 
 from vlctrl.arm.model import MJ_MAXVAL
+from vlctrl.control.pointers import borrowed
 from vlctrl.sim.arrays import ArmArrays, ConditionArrays
 from vlctrl.sim.step import actuate, disturb, sense
 
@@ -184,3 +187,59 @@ def test_disturb_pushes_the_tip_body_while_the_push_lasts() -> None:
         expected = [3.0, -2.0] if on else [0.0, 0.0]
         np.testing.assert_array_equal(conditions.xfrc[4, :2], expected, err_msg=f"t = {t}")
         assert not conditions.xfrc[:4].any() and not conditions.xfrc[4, 2:].any()
+
+
+# `borrowed`: the views the compiled loop works on, which take and drop no reference per arm
+# and row (numba counts a reference for each array an inlined stage is given).
+
+
+@numba.njit
+def _sense_loop(qpos, qvel, seen, history, delays, noise_q, noise_qd):  # pragma: no cover
+    total = 0.0
+    for j in range(noise_q.shape[1]):
+        for b in range(qpos.shape[0]):
+            total += sense(qpos, qvel, seen, history, delays, noise_q, noise_qd, b, j, j)[0]
+    return total
+
+
+@numba.njit
+def _borrowed_sense_loop(qpos, qvel, seen, history, delays, noise_q, noise_qd):  # pragma: no cover
+    qpos, qvel, seen, history = borrowed(qpos), borrowed(qvel), borrowed(seen), borrowed(history)
+    delays, noise_q, noise_qd = borrowed(delays), borrowed(noise_q), borrowed(noise_qd)
+    total = 0.0
+    for j in range(noise_q.shape[1]):
+        for b in range(qpos.shape[0]):
+            total += sense(qpos, qvel, seen, history, delays, noise_q, noise_qd, b, j, j)[0]
+    return total
+
+
+@numba.njit
+def _borrowed_sum_and_write(a):  # pragma: no cover - compiled
+    view = borrowed(a)
+    view[1, 2, 0] = -5.0
+    return view.shape, view.strides, view.sum()
+
+
+def test_borrowed_is_the_same_array_with_any_strides() -> None:
+    base = np.arange(4 * 6 * 5, dtype=float).reshape(4, 6, 5)
+    strided = base[::-1, ::2, 1:4]  # no axis contiguous in memory order
+    expected = strided.copy()
+    expected[1, 2, 0] = -5.0
+    shape, strides, total = _borrowed_sum_and_write(strided)
+    assert (shape, strides) == (strided.shape, strided.strides)
+    np.testing.assert_array_equal(strided, expected)  # the write went to the array's memory
+    assert total == expected.sum()
+
+
+def _references_taken(function: Any) -> int:
+    return sum(ir.count("call void @NRT_incref") for ir in function.inspect_llvm().values())
+
+
+def test_a_loop_of_stages_on_borrowed_views_takes_no_reference() -> None:
+    arm, c = _arm(), _conditions(3, 4)
+    fields = (arm.qpos, arm.qvel, c.seen, c.history, c.delays, c.noise_q, c.noise_qd)
+    copies = [a.copy() for a in fields]  # the ring is written as it is read: each loop its own
+    assert _borrowed_sense_loop(*fields) == _sense_loop(*copies)
+    np.testing.assert_array_equal(c.history, copies[3])
+    assert _references_taken(_sense_loop) > 0  # what the loop pays on the arrays themselves
+    assert _references_taken(_borrowed_sense_loop) == 0

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import vlctrl_subprocess
 
 from vlctrl.errors import ConfigError
 from vlctrl.references.trajectories import make_trajectory
@@ -43,16 +44,12 @@ MARKING_MODULE = textwrap.dedent(
 
 
 def _vlctrl(*argv: str, cwd: Path, mark: Path) -> subprocess.CompletedProcess[str]:
-    env = {**os.environ, "PYTHONPATH": str(cwd), "VLCTRL_TEST_MARK": str(mark)}
-    return subprocess.run(
-        [sys.executable, "-m", "vlctrl", *argv],
-        capture_output=True,
-        text=True,
-        cwd=cwd,
-        env=env,
-        timeout=600,
-        check=False,
-    )
+    """``vlctrl ARGV`` in a fresh process in ``cwd``, its modules importable, marks to ``mark``."""
+    os.environ["VLCTRL_TEST_MARK"] = str(mark)  # the child inherits it
+    try:
+        return vlctrl_subprocess(*argv, pythonpath=[cwd], cwd=cwd)
+    finally:
+        del os.environ["VLCTRL_TEST_MARK"]
 
 
 def test_inspecting_a_log_never_imports_the_controller_it_names(tmp_path: Path) -> None:

@@ -34,6 +34,7 @@ from vlctrl.studies.bench_tables import (
     row_label,
 )
 from vlctrl.studies.coriolis import speed_at_share
+from vlctrl.studies.markdown import markdown_environment
 
 if TYPE_CHECKING:
     from vlctrl.studies.bench.run import BenchRun
@@ -312,16 +313,7 @@ def template_context(state: BenchRun, *, command: str) -> dict[str, Any]:
 
 @functools.cache
 def _environment() -> jinja2.Environment:
-    env = jinja2.Environment(
-        loader=jinja2.FileSystemLoader(TEMPLATES_DIR),
-        undefined=jinja2.StrictUndefined,
-        trim_blocks=True,
-        lstrip_blocks=True,
-        keep_trailing_newline=True,
-        autoescape=False,
-    )
-    env.filters.update(FILTERS)
-    return env
+    return markdown_environment(jinja2.FileSystemLoader(TEMPLATES_DIR), FILTERS)
 
 
 def render_results(state: BenchRun, *, command: str = "vlctrl bench") -> str:

@@ -16,6 +16,7 @@ from typing import Any
 import jinja2
 
 from vlctrl.scenario import paper
+from vlctrl.studies.markdown import markdown_environment
 from vlctrl.studies.reproduce.cases import (
     CASES,
     GAIN_SETS,
@@ -122,17 +123,7 @@ FILTERS = {
 
 def make_environment(loader: jinja2.BaseLoader) -> jinja2.Environment:
     """The report's Jinja2 environment over ``loader``: strict, the filters, Markdown whitespace."""
-    env = jinja2.Environment(
-        loader=loader,
-        undefined=jinja2.StrictUndefined,
-        trim_blocks=True,
-        lstrip_blocks=True,
-        keep_trailing_newline=True,
-        autoescape=False,
-    )
-    env.filters.update(FILTERS)
-    env.tests["finite"] = math.isfinite
-    return env
+    return markdown_environment(loader, FILTERS, {"finite": math.isfinite})
 
 
 @functools.cache

@@ -4,19 +4,10 @@ r"""The maths of the virtual-link controller of Sutar et al. (2013), Section IV,
 names (it re-exports them); they live here, in `vlctrl.control`, so that the
 control package never imports `vlctrl.controller` (the import graph runs one way).
 
-The controller sees the arm as two links. Distal links are folded, two at a
-time from the tip inwards, into "virtual links" (Steps I-III, eqs. 7-12, and
-eqs. 13-15 for three links) until two remain (Step IV): one real and one
-virtual link (``split=1``, the paper's choice) or two virtual links. A PI on
-the tip-velocity error gives a tip effort F (Fig. 8); the virtual 2-link arm's
-Jacobian transpose (the moduli mu13-mu16 of eq. 18) turns F into the two
-virtual-joint torques, and the chain rule of the virtual joint angles
-distributes those to the real joints, holding each virtual link's length
-constant as the paper does. For three equal links this is exactly
-tau1 = mu13 Fx + mu14 Fy, tau2 = (mu13 - mu15) Fx + (mu14 - mu16) Fy and
-tau3 = 0.5 tau2 (the 0.5 modulus at the zeta1 junction, eq. 15).
-
-Every function here is pure and broadcasts over leading batch axes.
+What the method does, step by step (the folding of Steps I-IV, eqs. 7-15; the
+virtual arm's Jacobian transpose, eq. 18; the chain rule back to the real joints),
+is told in `vlctrl.controller`'s docstring. Every function here is pure and broadcasts
+over leading batch axes.
 """
 
 from __future__ import annotations

@@ -18,6 +18,7 @@ import orjson
 
 from vlctrl.cli import COMMANDS
 from vlctrl.errors import ConfigError
+from vlctrl.results.store import Filter, Store, open_store, parse_filter
 
 __all__ = ["register"]
 
@@ -69,8 +70,6 @@ def _names(text: str, flag: str) -> list[str]:
 
 def handle(args: argparse.Namespace) -> int:
     """Open the stores, answer the question asked, print it."""
-    from vlctrl.results.store import open_store, parse_filter
-
     if args.limit < 0:
         raise ConfigError(f"--limit must be 0 or more, got {args.limit}")
     if (args.group_by is None) != (args.metric is None):
@@ -103,13 +102,11 @@ def handle(args: argparse.Namespace) -> int:
     return 0
 
 
-def _source_filter(given: str) -> Any:
-    from vlctrl.results.store import Filter
-
+def _source_filter(given: str) -> Filter:
     return Filter("source", "=", str(given))
 
 
-def _heads(store: Any, given: Sequence[str]) -> list[tuple[str, tuple[Any, ...]]]:
+def _heads(store: Store, given: Sequence[str]) -> list[tuple[str, tuple[Any, ...]]]:
     """Each store's manifest (commit, machine, date) from its first row."""
     present = [c for c in _SUMMARY_COLUMNS if c in store.types]
     out = []
